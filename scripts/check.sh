@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# The test command: setup (apt + pip + catkin build), lint, Python 3.8 check, rostests, unit tests.
+# Exits non-zero if any step fails; every step runs so one report shows all failures; pytest's summary
+# line comes last.
+set -uo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$REPO"
+failed=()
+step() { echo; echo "[check] === $* ==="; }
+
+step "setup"
+bash scripts/setup.sh || { echo "[check] setup failed: nothing else can run" >&2; exit 1; }
+PY="$REPO/.venv/bin/python"
+export PATH="$REPO/.venv/bin:$PATH"
+PY_SOURCES=(src test scripts/lanefollow $(ls scripts/* | grep -v -E '\.(sh)$') cfg)
+
+step "lint (ruff)"
+"$PY" -m ruff check --quiet "${PY_SOURCES[@]}" || failed+=("ruff")
+
+step "Python 3.8 compatibility (vermin)"
+# Core, nodes, CLI and cfg files must run on ROS Noetic's Python 3.8.
+"$PY" -m vermin --no-tips --violations --target=3.8- --eval-annotations --backport dataclasses \
+  --exclude-regex '(^|/)\.(venv|ws)/' src scripts cfg test || failed+=("vermin")
+
+step "rostest (catkin_make run_tests)"
+(
+  set +u
+  source .ws/devel/setup.bash >/dev/null 2>&1
+  cd .ws
+  rm -rf build/test_results
+  catkin_make run_tests -j1 -DPYTHON_EXECUTABLE="$PY" > run_tests.log 2>&1
+  rc=$?
+  grep -E "^(\[ROSTEST\]|SUMMARY| \* RESULT|FAILURE|ERROR)|rostest.*(PASS|FAIL)" run_tests.log | tail -40
+  catkin_test_results build/test_results || rc=1
+  exit $rc
+) || failed+=("rostest")
+
+step "unit tests (pytest)"
+PYTHONPATH="$REPO/src" "$PY" -m pytest -q -p no:cacheprovider test/unit
+rc=$?
+[ $rc -eq 0 ] || failed+=("pytest")
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "[check] FAILED: ${failed[*]}" >&2
+  exit 1
+fi
+exit 0

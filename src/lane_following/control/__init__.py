@@ -1,0 +1,2 @@
+"""control"""
+from __future__ import annotations

@@ -1,0 +1,2 @@
+"""evaluation"""
+from __future__ import annotations

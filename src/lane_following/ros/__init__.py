@@ -1,0 +1,1 @@
+"""The ROS adapters: the only subpackage that imports rospy, messages or dynamic_reconfigure."""

@@ -1,0 +1,65 @@
+"""Node ``preprocessor`` (paper section V): raw camera frames -> white-line mask of the ROI.
+
+Subscribes:
+    image_raw (sensor_msgs/Image): bgr8, rgb8, mono8 (any encoding lane_following.imgmsg reads).
+Publishes:
+    lane/preprocessed (sensor_msgs/Image, mono8): header (stamp, frame_id) copied from the input.
+    lane/preprocessed/debug (sensor_msgs/Image, bgr8): ROI and mask over the input; only while subscribed.
+Parameters (cfg/Preprocessor.cfg, dynamic_reconfigure; initial values from config/preprocessor.yaml):
+    crop_*_frac, blur_*, grayscale_enable, threshold_*, mask_*, warp_*, canny_*, debug_overlay.
+    An invalid combination is rejected with the reason logged once; the previous config stays.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import rospy
+from sensor_msgs.msg import Image
+
+from lane_following.cfg import PreprocessorConfig as PreprocessorCfgType
+from lane_following.imgmsg import ImageFormatError, image_to_bgr, image_to_mono8
+from lane_following.preprocess import PreprocessConfig, Preprocessor
+from lane_following.ros.common import ReconfigureBridge, has_subscribers, image_msg
+
+
+class PreprocessorNode:
+    def __init__(self) -> None:
+        self.preprocessor: Any = None
+        self.pub = rospy.Publisher("lane/preprocessed", Image, queue_size=1)
+        self.pub_debug = rospy.Publisher("lane/preprocessed/debug", Image, queue_size=1)
+        self.bridge = ReconfigureBridge(PreprocessorCfgType, [PreprocessConfig], self._on_config)
+        self.dropped = 0
+        self.sub = rospy.Subscriber("image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
+
+    def _on_config(self, configs: Any, level: int) -> None:
+        (config,) = configs
+        self.preprocessor = Preprocessor(config)  # a fresh instance rebuilds its cached matrices
+
+    def _on_image(self, msg: Image) -> None:
+        preprocessor = self.preprocessor
+        if preprocessor is None:
+            return
+        try:
+            frame = _to_bgr_or_mono(msg)
+            want_debug = preprocessor.config.debug_overlay and has_subscribers(self.pub_debug)
+            result = preprocessor.process(frame, debug=want_debug)
+        except (ImageFormatError, ValueError) as exc:
+            self.dropped += 1
+            rospy.logwarn_throttle(2.0, "preprocessor: dropped frame (%d so far): %s" % (self.dropped, exc))
+            return
+        self.pub.publish(image_msg(result.image, "mono8", msg.header))
+        if result.debug is not None:
+            self.pub_debug.publish(image_msg(result.debug, "bgr8", msg.header))
+
+
+def _to_bgr_or_mono(msg: Image) -> Any:
+    """Mono encodings stay single-channel (no needless colour conversion); the rest become BGR."""
+    if msg.encoding.lower() in ("mono8", "8uc1", "mono16", "16uc1"):
+        return image_to_mono8(msg)
+    return image_to_bgr(msg)
+
+
+def main() -> None:
+    rospy.init_node("preprocessor")
+    PreprocessorNode()
+    rospy.spin()

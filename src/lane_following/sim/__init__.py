@@ -1,0 +1,2 @@
+"""sim"""
+from __future__ import annotations
