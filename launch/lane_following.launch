@@ -1,0 +1,51 @@
+<launch>
+  <!-- The whole stack (paper section IV): [simulator | camera] -> preprocessor -> lane_detector ->
+       vehicle_controller -> [simulator | Dataspeed DBW].
+       roslaunch lane_following lane_following.launch lane_detector:=kmeans lane:=inner
+       roslaunch lane_following lane_following.launch vehicle:=dbw camera_source:=/dev/video0 -->
+  <arg name="vehicle" default="sim"/>                 <!-- sim | dbw -->
+  <arg name="lane_detector" default="dbscan"/>        <!-- largest_contour | lsrl | kmeans | dbscan | deeplsd -->
+  <arg name="lane" default="outer"/>                  <!-- outer (ccw, 2.0 m/s) | inner (cw, 1.5 m/s) -->
+  <arg name="course" default="lot_h_replica"/>        <!-- built-in name or a course YAML path -->
+  <arg name="condition" default=""/>                  <!-- e.g. tree_shadows,sun_glare -->
+  <arg name="speed" default="$(eval 2.0 if lane == 'outer' else 1.5)"/>
+  <arg name="drive_on" default="$(eval vehicle == 'sim')"/>  <!-- a real car is armed from rqt_reconfigure -->
+  <arg name="mode" default="dbw"/>                    <!-- dbw | twist -->
+  <arg name="vehicle_namespace" default="/vehicle"/>  <!-- where the DBW topics live on a real car -->
+  <arg name="camera_source" default="/dev/video0"/>
+  <arg name="preset" default="$(find lane_following)/config/presets/$(arg lane_detector).yaml"/>
+  <arg name="real_time_factor" default="1.0"/>
+
+  <!-- Per-algorithm preset: sections named after the nodes (preprocessor, lane_detector, vehicle_controller). -->
+  <rosparam command="load" file="$(arg preset)"/>
+
+  <group if="$(eval vehicle == 'sim')">
+    <node pkg="lane_following" type="simulator" name="simulator" required="true">
+      <rosparam command="load" file="$(find lane_following)/config/simulator.yaml"/>
+      <param name="course" value="$(arg course)"/>
+      <param name="lane" value="$(arg lane)"/>
+      <param name="conditions" value="$(arg condition)"/>
+      <param name="real_time_factor" value="$(arg real_time_factor)"/>
+    </node>
+  </group>
+  <group if="$(eval vehicle == 'dbw')">
+    <node pkg="lane_following" type="camera" name="camera" required="true">
+      <param name="source" value="$(arg camera_source)"/>
+    </node>
+  </group>
+
+  <node pkg="lane_following" type="preprocessor" name="preprocessor"/>
+  <node pkg="lane_following" type="lane_detector" name="lane_detector">
+    <param name="algorithm" value="$(arg lane_detector)"/>
+  </node>
+  <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller">
+    <rosparam command="load" file="$(find lane_following)/config/vehicle_controller.yaml"/>
+    <param name="drive_on" value="$(arg drive_on)"/>
+    <param name="speed" value="$(arg speed)"/>
+    <param name="mode" value="$(arg mode)"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/steering_cmd" to="$(arg vehicle_namespace)/steering_cmd"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/ulc_cmd" to="$(arg vehicle_namespace)/ulc_cmd"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/enable" to="$(arg vehicle_namespace)/enable"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/disable" to="$(arg vehicle_namespace)/disable"/>
+  </node>
+</launch>

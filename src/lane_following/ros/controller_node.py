@@ -1,0 +1,156 @@
+"""Node ``vehicle_controller`` (paper section VII): lane centre -> Dataspeed DBW commands or a Twist.
+
+Subscribes:
+    lane/center (lane_following/LaneCenter)
+    ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``).
+Publishes (mode dbw, Dataspeed-native, under the vehicle's namespace via launch remapping/ns):
+    vehicle/steering_cmd (SteeringCmd, CMD_ANGLE), vehicle/ulc_cmd (UlcCmd, SPEED_MODE),
+    vehicle/enable, vehicle/disable (std_msgs/Empty) when drive_on turns true / false.
+Publishes (mode twist):
+    cmd_vel (geometry_msgs/Twist): linear.x = speed, angular.z = yaw rate (> 0 = left, REP 103).
+Parameters (cfg/VehicleController.cfg, dynamic_reconfigure): drive_on, mode, speed, speed_limit,
+    sensitivity, steering_ratio, max_road_wheel_angle_deg, steering_wheel_velocity_deg, stale_timeout,
+    no_lines_timeout, heartbeat_period, ... ; ~use_dataspeed_msgs (bool): publish dbw_polaris_msgs /
+    dataspeed_ulc_msgs types instead of lane_following's md5-identical copies (when installed).
+
+A command goes out at once for each LaneCenter; a timer at half the heartbeat period re-sends the
+setpoint whenever nothing went out for a heartbeat, so the gap never exceeds ``heartbeat_period``
+(the DBW disengages after 100 ms without commands).  Any failure ends in a speed-0 command.
+"""
+from __future__ import annotations
+
+import importlib
+import threading
+from typing import Any, Optional
+
+import rospy
+from geometry_msgs.msg import Twist
+from std_msgs.msg import Bool, Empty
+
+from lane_following.cfg import VehicleControllerConfig as VehicleControllerCfgType
+from lane_following.control.controller import Command, Event, VehicleControllerConfig, VehicleControllerCore
+from lane_following.msg import LaneCenter
+from lane_following.ros.common import ReconfigureBridge, safe_timer, stamp_to_sec
+from lane_following.ros.lane_msgs import msg_to_estimate
+
+
+def _message_types(use_dataspeed: bool) -> Any:
+    if use_dataspeed:
+        steering = importlib.import_module("dbw_polaris_msgs.msg").SteeringCmd
+        ulc = importlib.import_module("dataspeed_ulc_msgs.msg").UlcCmd
+    else:
+        from lane_following.msg import SteeringCmd as steering  # noqa: N813
+        from lane_following.msg import UlcCmd as ulc  # noqa: N813
+    return steering, ulc
+
+
+class VehicleControllerNode:
+    def __init__(self) -> None:
+        self.core: Optional[VehicleControllerCore] = None
+        self._lock = threading.RLock()
+        self.SteeringCmd, self.UlcCmd = _message_types(bool(rospy.get_param("~use_dataspeed_msgs", False)))
+        self.pub_steer = rospy.Publisher("vehicle/steering_cmd", self.SteeringCmd, queue_size=1)
+        self.pub_ulc = rospy.Publisher("vehicle/ulc_cmd", self.UlcCmd, queue_size=1)
+        self.pub_enable = rospy.Publisher("vehicle/enable", Empty, queue_size=1, latch=False)
+        self.pub_disable = rospy.Publisher("vehicle/disable", Empty, queue_size=1, latch=False)
+        self.pub_twist = rospy.Publisher("cmd_vel", Twist, queue_size=1)
+        self._timer: Any = None
+        self._last_time: Optional[float] = None
+        self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config)
+        rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
+        rospy.Subscriber("~estop", Bool, self._on_estop, queue_size=1)
+        rospy.on_shutdown(self._on_shutdown)
+
+    # -- inputs --------------------------------------------------------------------------------
+    def _on_config(self, configs: Any, level: int) -> None:
+        (config,) = configs
+        with self._lock:
+            if self.core is None:
+                self.core = VehicleControllerCore(config.replace(drive_on=False))
+            events = self.core.set_config(config)
+            self._publish_events(events)
+            if self._timer is None or abs(self._timer_period - self.core.timer_period) > 1e-9:
+                if self._timer is not None:
+                    self._timer.shutdown()
+                self._timer_period = self.core.timer_period
+                self._timer = safe_timer(self._timer_period, self._on_timer, self._on_timer_error)
+
+    def _now(self) -> float:
+        now = rospy.get_time()
+        if self._last_time is not None and now < self._last_time and self.core is not None:
+            rospy.logwarn("vehicle_controller: time jumped back %.3f s; controller state reset",
+                          self._last_time - now)
+            self.core.reset()
+        self._last_time = now
+        return now
+
+    def _on_lane(self, msg: LaneCenter) -> None:
+        with self._lock:
+            if self.core is None:
+                return
+            now = self._now()
+            try:
+                est = msg_to_estimate(msg)
+            except ValueError as exc:
+                rospy.logwarn_throttle(2.0, "vehicle_controller: bad LaneCenter: %s" % exc)
+                est = msg  # the core turns an unusable estimate into INVALID_INPUT (speed 0)
+            self._send(self.core.on_lane_center(est, stamp_to_sec(msg.header.stamp), now, stale=bool(msg.stale)))
+
+    def _on_estop(self, msg: Bool) -> None:
+        with self._lock:
+            if self.core is not None:
+                self._send(self.core.set_estop(bool(msg.data), self._now()))
+
+    def _on_timer(self, event: Any) -> None:
+        with self._lock:
+            if self.core is None:
+                return
+            cmd = self.core.on_timer(self._now())
+            if cmd is not None:
+                self._send(cmd)
+
+    def _on_timer_error(self, exc: BaseException) -> None:
+        self._send_stop("timer error: %s" % exc)
+
+    def _on_shutdown(self) -> None:
+        self._send_stop("node shutting down")
+
+    # -- outputs -------------------------------------------------------------------------------
+    def _publish_events(self, events: Any) -> None:
+        for ev in events:
+            if ev is Event.ENABLE:
+                rospy.loginfo("vehicle_controller: drive_on -> enable")
+                self.pub_enable.publish(Empty())
+            elif ev is Event.DISABLE:
+                rospy.loginfo("vehicle_controller: drive_on off -> disable")
+                self.pub_disable.publish(Empty())
+
+    def _send(self, cmd: Command) -> None:
+        if cmd.new_reason:
+            log = rospy.loginfo if cmd.ok else rospy.logwarn
+            log("vehicle_controller: %s%s", cmd.reason.name, (": " + cmd.detail) if cmd.detail else "")
+        if cmd.mode == "twist":
+            t = cmd.twist()
+            tw = Twist()
+            tw.linear.x = t.linear_x
+            tw.angular.z = t.angular_z
+            self.pub_twist.publish(tw)
+        else:
+            self.pub_steer.publish(self.SteeringCmd(**cmd.steering_cmd().as_dict()))
+            self.pub_ulc.publish(self.UlcCmd(**cmd.ulc_cmd().as_dict()))
+
+    def _send_stop(self, why: str) -> None:
+        """Last resort when the core itself cannot be trusted: speed 0, steering untouched."""
+        rospy.logerr_throttle(1.0, "vehicle_controller: stop: %s" % why)
+        ulc = self.UlcCmd()
+        ulc.linear_velocity = 0.0
+        ulc.enable_pedals = True
+        ulc.pedals_mode = self.UlcCmd.SPEED_MODE
+        self.pub_ulc.publish(ulc)
+        self.pub_twist.publish(Twist())
+
+
+def main() -> None:
+    rospy.init_node("vehicle_controller")
+    VehicleControllerNode()
+    rospy.spin()

@@ -1,0 +1,41 @@
+"""LaneEstimate (core) <-> lane_following/LaneCenter (message)."""
+from __future__ import annotations
+
+from typing import Any
+
+from lane_following.detectors.base import LaneEstimate, LaneStatus
+from lane_following.msg import LaneCenter
+
+# The message constants and the core enum must agree (checked at import: a mismatch is a build bug).
+assert (LaneCenter.NO_LINES, LaneCenter.ONE_LINE, LaneCenter.TWO_LINES, LaneCenter.HELD) == (
+    LaneStatus.NO_LINES, LaneStatus.ONE_LINE, LaneStatus.TWO_LINES, LaneStatus.HELD)
+
+
+def estimate_to_msg(est: LaneEstimate, header: Any, algorithm: str, age_s: float = 0.0,
+                    stale: bool = False) -> LaneCenter:
+    msg = LaneCenter()
+    msg.header = header
+    msg.algorithm = algorithm
+    msg.status = int(est.status)
+    msg.cx, msg.cy = float(est.cx), float(est.cy)
+    msg.width, msg.height = int(est.width), int(est.height)
+    msg.midx = float(est.midx)
+    msg.offset, msg.lookahead = float(est.offset), float(est.lookahead)
+    msg.line_count = len(est.lines)
+    msg.lines = [float(v) for seg in est.lines for v in seg]
+    msg.confidence = float(est.confidence)
+    msg.processing_ms = float(est.processing_ms)
+    msg.age = float(age_s)
+    msg.stale = bool(stale)
+    return msg
+
+
+def msg_to_estimate(msg: LaneCenter) -> LaneEstimate:
+    """The core estimate of a message; raises ValueError on an unknown status or inconsistent lines."""
+    status = LaneStatus(int(msg.status))
+    n = int(msg.line_count)
+    if len(msg.lines) != 4 * n:
+        raise ValueError("LaneCenter.lines has %d values for line_count %d" % (len(msg.lines), n))
+    lines = tuple(tuple(float(v) for v in msg.lines[4 * i:4 * i + 4]) for i in range(n))
+    return LaneEstimate(status, float(msg.cx), float(msg.cy), int(msg.width), int(msg.height),
+                        lines, float(msg.confidence), float(msg.processing_ms))  # type: ignore[arg-type]
