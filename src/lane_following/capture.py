@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Iterator, List
 
 import numpy as np
 
@@ -60,7 +60,38 @@ def open_frames(config: CameraConfig) -> Iterator[np.ndarray]:
         raise CaptureError("camera source %r does not exist" % config.source)
     from lane_following.frames import iter_frames
 
-    return (f.image for f in iter_frames([config.source], loop=config.loop))
+    if not config.loop:
+        return (f.image for f in iter_frames([config.source], loop=False))
+    return _replay(config.source)
+
+
+LOOP_CACHE_BYTES = 256 * 2 ** 20  # decoded frames kept for looping (a 640x480 frame is 0.9 MB)
+
+
+def _replay(source: str) -> Iterator[np.ndarray]:
+    """Loop a recorded source, decoding it only once when it fits in :data:`LOOP_CACHE_BYTES`.
+
+    Decoding (bz2 bag chunks, video, PNG) can cost more than a frame period; replaying from memory
+    keeps the set rate.  A source too large for the cache is re-read on every pass.
+    """
+    from lane_following.frames import iter_frames
+
+    cache: List[np.ndarray] = []
+    size = 0
+    for f in iter_frames([source], loop=False):
+        if size <= LOOP_CACHE_BYTES:
+            cache.append(f.image)
+            size += f.image.nbytes
+        yield f.image
+    if not cache:
+        raise CaptureError("%s holds no frames" % source)
+    while True:
+        if size > LOOP_CACHE_BYTES:
+            for f in iter_frames([source], loop=False):
+                yield f.image
+        else:
+            for img in cache:
+                yield img
 
 
 def _device_frames(config: CameraConfig) -> Iterator[np.ndarray]:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import runpy
 import sys
 import types
@@ -128,6 +129,12 @@ class CfgSpec:
         return [c["value"] for c in em["enum"]] if em else []
 
 
+def _check_description(description: str) -> None:
+    if '"' in description or "'" in description:
+        raise ConfigError("quotes are not allowed in cfg descriptions (dynamic_reconfigure rejects them): %r"
+                          % description)
+
+
 class _FakeGroup:
     def __init__(self, gen: "_FakeGenerator", name: str) -> None:
         self._gen = gen
@@ -135,6 +142,19 @@ class _FakeGroup:
 
     def add(self, name, paramtype, level, description, default=None, min=None, max=None,
             edit_method=""):  # noqa: A002 - mirrors dynamic_reconfigure's signature
+        # The same checks as dynamic_reconfigure's generator, so a unit test catches what breaks the build.
+        if not re.match(r"^[a-zA-Z][a-zA-Z0-9_]*$", name):
+            raise ConfigError("cfg parameter name %r is not a valid identifier" % name)
+        _check_description(description)
+        expected = CFG_TYPES.get(paramtype)
+        for label, value in (("default", default), ("min", min), ("max", max)):
+            if value is None or expected is None:
+                continue
+            ok = isinstance(value, expected) and not (expected is int and isinstance(value, bool))
+            if expected is float and isinstance(value, int) and not isinstance(value, bool):
+                ok = True
+            if not ok:
+                raise ConfigError("cfg parameter %s: %s %r is not a %s" % (name, label, value, paramtype))
         self._gen.params.append(CfgParam(name, paramtype, level, description, default, min, max,
                                          self.name, edit_method))
 
@@ -149,9 +169,11 @@ class _FakeGenerator(_FakeGroup):
         self.result: Optional[Tuple[str, str, str]] = None
 
     def const(self, name, paramtype, value, descr):
+        _check_description(descr)
         return {"name": name, "type": paramtype, "value": value, "description": descr}
 
     def enum(self, constants, description):
+        _check_description(description)
         return {"enum": constants, "enum_description": description}
 
     def generate(self, pkgname, nodename, name):

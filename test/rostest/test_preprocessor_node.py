@@ -27,6 +27,7 @@ class TestPreprocessorNode(unittest.TestCase):
     def test_1_output_format_and_stamps(self):
         outs = self.out.wait_for(10, timeout=20)
         self.assertGreaterEqual(len(outs), 10)
+        rospy.sleep(0.5)  # every output's input has surely been received by our raw collector too
         raw_stamps = {m.header.stamp for m in self.raw.snapshot()}
         raw0 = self.raw.snapshot()[0]
         top = round(0.45 * raw0.height)  # config/preprocessor.yaml's default crop (rostest keeps defaults)

@@ -58,7 +58,7 @@ def drive(core: VehicleControllerCore, estimate: Callable[[float], Optional[Lane
 
 @pytest.fixture
 def config() -> VehicleControllerConfig:
-    return VehicleControllerConfig(drive_on=True, speed=2.0)
+    return VehicleControllerConfig(drive_on=True, speed=2.0, stale_timeout=0.3)  # the timing tests assume 0.3 s
 
 
 @pytest.fixture

@@ -126,7 +126,7 @@ class VehicleControllerConfig(ConfigBase):
     wheelbase: float = cfg_field(1.75, 0.1, 10.0)  # m
     yaw_rate_gain: float = cfg_field(1.0, 0.0, 5.0)  # unitless
     # safety
-    stale_timeout: float = cfg_field(0.3, 0.01, 5.0)  # s
+    stale_timeout: float = cfg_field(0.15, 0.01, 5.0)  # s
     no_lines_timeout: float = cfg_field(1.0, 0.0, 10.0)  # s
     heartbeat_period: float = cfg_field(0.02, 0.005, 0.1)  # s
     estop_latch: bool = cfg_field(True)
