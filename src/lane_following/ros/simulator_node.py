@@ -123,16 +123,28 @@ class SimulatorNode:
 
     # -- stepping and publishing ---------------------------------------------------------------
     def spin(self) -> None:
-        """Step at ``sim_rate`` (wall-clock ticks), each tick advancing ``real_time_factor / sim_rate`` s."""
+        """Step ``1 / sim_rate`` s of simulated time every ``1 / (sim_rate * real_time_factor)`` s of wall time.
+
+        Faster than real time only makes sense on /clock (``/use_sim_time``): every node's timers then run
+        on simulated time, so the controller's 50 Hz heartbeat keeps the DBW engaged at any speed-up.
+        """
         t_wall = time.monotonic()
+        warned = False
         while not rospy.is_shutdown():
             with self._lock:
                 config, sim = self.config, self.sim
                 if sim is None or config is None:
                     period = 0.01
                 else:
-                    period = 1.0 / config.sim_rate
-                    self._tick(sim, config.real_time_factor * period)
+                    rtf = config.real_time_factor
+                    if rtf != 1.0 and not self.use_sim_time:
+                        if not warned:
+                            rospy.logwarn("simulator: real_time_factor %.2f needs /use_sim_time; running at 1.0", rtf)
+                            warned = True
+                        rtf = 1.0
+                    dt = 1.0 / config.sim_rate
+                    self._tick(sim, dt)
+                    period = dt / rtf
             t_wall += period
             delay = t_wall - time.monotonic()
             if delay > 0:
