@@ -1,0 +1,183 @@
+"""``lanefollow course info|extract`` and ``lanefollow bench-render``: simulator courses and camera rendering.
+
+- ``course info``: lap length, minimum radius and driving direction of each lane of a course (default: the
+  embedded Lot H replica; paper sections III-A and VIII quote 97.54 m / 78.67 m and a 4 m sharp turn).
+- ``course extract``: lane centrelines from a Gazelle-Sim map image (``lane_following.sim.extract``).
+- ``bench-render``: p50/p99 milliseconds per camera frame, plain and under each condition.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "course", help="simulator courses: lane summary, centreline extraction",
+        description="Simulator courses: 'info' summarises a course's lanes; 'extract' derives lane centrelines "
+                    "from a Gazelle-Sim map image.")
+    sub = p.add_subparsers(dest="course_command", metavar="SUBCOMMAND")
+    p.set_defaults(func=lambda args: _usage(p))
+
+    info = sub.add_parser(
+        "info", help="each lane's length, minimum radius and driving direction",
+        description="Prints each lane's lap length (m), minimum turn radius of the smoothed curvature (m), "
+                    "driving direction (ccw/cw), width and start arc length. Default course: the embedded "
+                    "procedural Lot H replica (no files needed).")
+    info.add_argument("--course", metavar="FILE", default=None,
+                      help="course YAML, our centreline YAML, or a Gazelle-Sim map yaml (with --centerline)")
+    info.add_argument("--centerline", metavar="FILE", default=None,
+                      help="centreline YAML for a Gazelle-Sim map yaml given as --course")
+    info.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    info.set_defaults(func=run_info)
+
+    _register_extract(sub)
+
+    b = subparsers.add_parser(
+        "bench-render", help="camera rendering time per frame, plain and per condition",
+        description="Renders N camera frames (default 640x480, the ACTor camera) along a lane at 2 m/s and 30 Hz "
+                    "and prints p50/p99 milliseconds per frame: plain, and for each condition (ground "
+                    "conditions baked once, image conditions applied per frame, potholes with the jolted camera "
+                    "near a pothole). Timings depend on the machine and its load; run it on an idle machine.")
+    b.add_argument("--frames", type=int, default=300, metavar="N", help="frames per row (default 300)")
+    b.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    b.add_argument("--course", metavar="FILE", default=None, help="course file (default: the Lot H replica)")
+    b.add_argument("--centerline", metavar="FILE", default=None, help="centreline YAML for a map yaml --course")
+    b.add_argument("--lane", default="outer", help="lane to drive (default outer)")
+    b.add_argument("--conditions", default=None, metavar="A,B",
+                   help="comma-separated conditions to time (default: all)")
+    b.add_argument("--max-supersample", type=int, default=2, choices=(1, 2, 4, 8),
+                   help="renderer samples per pixel along a column (default 2)")
+    b.add_argument("--seed", type=int, default=0, help="course texture and conditions seed")
+    b.set_defaults(func=run_bench)
+
+
+def _usage(parser: argparse.ArgumentParser) -> int:
+    parser.print_help()
+    return 2
+
+
+def _register_extract(sub) -> None:
+    e = sub.add_parser(
+        "extract", help="lane centrelines from a Gazelle-Sim map image (writes our centreline YAML)",
+        description="Extract lane centrelines from a top-down map image in Gazelle-Sim format "
+                    "(lane_following.sim.extract).")
+    try:
+        from lane_following.sim import extract  # imported only when the CLI is built, and failure tolerated
+        add_arguments = extract.add_extract_arguments
+        run_extract = extract.run_extract
+    except Exception as exc:  # noqa: BLE001 - a broken or missing module must not break the other commands
+        reason = "%s: %s" % (type(exc).__name__, exc)
+        e.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+        e.set_defaults(func=lambda args: _extract_missing(reason))
+        return
+    add_arguments(e)
+    e.set_defaults(func=run_extract)
+
+
+def _extract_missing(reason: str) -> int:
+    print("lanefollow course extract: unavailable, lane_following.sim.extract could not be imported (%s)" % reason,
+          file=sys.stderr)
+    return 2
+
+
+def _load(course_path: Optional[str], centerline: Optional[str], seed: int = 0) -> Any:
+    from lane_following.sim.course import load_course, lot_h_replica
+
+    if course_path is None:
+        if centerline is not None:
+            raise ValueError("--centerline needs --course (a Gazelle-Sim map yaml)")
+        return lot_h_replica(seed=seed)
+    return load_course(course_path, centerline)
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from lane_following.sim.course import course_info
+
+    info = course_info(_load(args.course, args.centerline))
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print("course %s: %dx%d px at %.1f px/m, x %.1f..%.1f m, y %.1f..%.1f m"
+          % (info["name"], info["image_size_px"][0], info["image_size_px"][1], info["pixels_per_meter"],
+             *info["extent_m"]))
+    print("%-8s %-9s %10s %14s %9s %11s" % ("lane", "direction", "length_m", "min_radius_m", "width_m", "start_s_m"))
+    for name, lane in info["lanes"].items():
+        radius = "inf" if lane["min_radius_m"] is None else "%.2f" % lane["min_radius_m"]
+        print("%-8s %-9s %10.2f %14s %9.2f %11.2f" % (name, lane["direction"], lane["length_m"], radius,
+                                                      lane["width_m"], lane["start_s_m"]))
+    return 0
+
+
+def _pct(ms: List[float], q: float) -> float:
+    return float(np.percentile(np.asarray(ms), q)) if ms else math.nan
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    from lane_following.sim.camera import GroundRenderer
+    from lane_following.sim.conditions import CONDITIONS, ConditionModel, parse_condition_names
+
+    if args.frames < 1:
+        raise ValueError("--frames must be >= 1")
+    t0 = time.perf_counter()
+    course = _load(args.course, args.centerline, args.seed)
+    t_course = time.perf_counter() - t0
+    lane = course.lane(args.lane)
+    names = [n for n in CONDITIONS if n != "clear"] if args.conditions is None else \
+        list(parse_condition_names(args.conditions))
+    rows: List[Dict[str, Any]] = []
+    dt, speed = 1.0 / 30.0, 2.0
+
+    def run_row(label: str, model: Optional[ConditionModel]) -> None:
+        t_bake = time.perf_counter()
+        ground = course.ground if model is None else model.ground_map(course.ground, course.lanes)
+        renderer = GroundRenderer(ground, max_supersample=args.max_supersample)
+        t_bake = time.perf_counter() - t_bake
+        s0 = course.start[args.lane]
+        if model is not None and model.has("potholes"):
+            holes = model.potholes(lane.length_m)
+            if holes:
+                s0 = holes[0][0] - 3.0  # drive over the first pothole: the jolted camera is timed too
+        total, apply_ms = [], []
+        renderer.render(lane.pose_at(s0))  # warm-up (caches, scratch buffers)
+        for i in range(args.frames):
+            s, t = s0 + i * speed * dt, i * dt
+            pose = lane.pose_at(s)
+            a = time.perf_counter()
+            pitch, roll = (0.0, 0.0) if model is None else model.jolt(lane.wrap_s(s), t)
+            frame = renderer.render(pose, pitch, roll)
+            b = time.perf_counter()
+            if model is not None:
+                frame = model.apply(frame, t, lane.wrap_s(s))
+            c = time.perf_counter()
+            total.append((c - a) * 1e3)
+            apply_ms.append((c - b) * 1e3)
+        stages = "render" if model is None else "+".join(CONDITIONS[label].stages) or "-"
+        rows.append({"condition": label, "stages": stages, "p50_ms": _pct(total, 50), "p99_ms": _pct(total, 99),
+                     "mean_ms": float(np.mean(total)), "apply_p50_ms": None if model is None else _pct(apply_ms, 50),
+                     "setup_s": t_bake})
+
+    run_row("plain", None)
+    for name in names:
+        run_row(name, ConditionModel([name], seed=args.seed, lane=lane))
+    cam = GroundRenderer(course.ground).camera
+    result = {"course": course.name, "course_build_s": t_course, "lane": args.lane, "frames": args.frames,
+              "image": [cam.width, cam.height], "max_supersample": args.max_supersample, "rows": rows}
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print("bench-render: %s, lane %s, %d frames of %dx%d per row, max_supersample %d (course built in %.2f s)"
+          % (course.name, args.lane, args.frames, cam.width, cam.height, args.max_supersample, t_course))
+    print("%-14s %-12s %8s %8s %8s %10s %8s" % ("condition", "stages", "p50_ms", "p99_ms", "mean_ms", "apply_p50",
+                                               "setup_s"))
+    for r in rows:
+        ap = "-" if r["apply_p50_ms"] is None else "%.3f" % r["apply_p50_ms"]
+        print("%-14s %-12s %8.3f %8.3f %8.3f %10s %8.2f" % (r["condition"], r["stages"], r["p50_ms"], r["p99_ms"],
+                                                          r["mean_ms"], ap, r["setup_s"]))
+    return 0
