@@ -16,7 +16,9 @@
   <arg name="preset" default="$(find lane_following)/config/presets/$(arg lane_detector).yaml"/>
   <arg name="real_time_factor" default="1.0"/>
 
-  <!-- Per-algorithm preset: sections named after the nodes (preprocessor, lane_detector, vehicle_controller). -->
+  <!-- Node defaults first, then the per-algorithm preset over them (sections named after the nodes). -->
+  <rosparam command="load" file="$(find lane_following)/config/preprocessor.yaml" ns="preprocessor"/>
+  <rosparam command="load" file="$(find lane_following)/config/vehicle_controller.yaml" ns="vehicle_controller"/>
   <rosparam command="load" file="$(arg preset)"/>
 
   <group if="$(eval vehicle == 'sim')">
@@ -39,7 +41,6 @@
     <param name="algorithm" value="$(arg lane_detector)"/>
   </node>
   <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller">
-    <rosparam command="load" file="$(find lane_following)/config/vehicle_controller.yaml"/>
     <param name="drive_on" value="$(arg drive_on)"/>
     <param name="speed" value="$(arg speed)"/>
     <param name="mode" value="$(arg mode)"/>

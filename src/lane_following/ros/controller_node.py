@@ -33,6 +33,8 @@ from lane_following.msg import LaneCenter
 from lane_following.ros.common import ReconfigureBridge, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate
 
+ENABLE_WAIT = 10.0  # s: how long an enable waits for the DBW to subscribe
+
 
 def _message_types(use_dataspeed: bool) -> Any:
     if use_dataspeed:
@@ -55,6 +57,7 @@ class VehicleControllerNode:
         self.pub_disable = rospy.Publisher("vehicle/disable", Empty, queue_size=1, latch=False)
         self.pub_twist = rospy.Publisher("cmd_vel", Twist, queue_size=1)
         self._timer: Any = None
+        self._enable_pending_until: Optional[float] = None
         self._last_time: Optional[float] = None
         self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config)
         rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
@@ -105,6 +108,7 @@ class VehicleControllerNode:
         with self._lock:
             if self.core is None:
                 return
+            self._flush_enable()
             cmd = self.core.on_timer(self._now())
             if cmd is not None:
                 self._send(cmd)
@@ -119,11 +123,25 @@ class VehicleControllerNode:
     def _publish_events(self, events: Any) -> None:
         for ev in events:
             if ev is Event.ENABLE:
-                rospy.loginfo("vehicle_controller: drive_on -> enable")
-                self.pub_enable.publish(Empty())
+                # Not latched (a DBW node restarting must not re-engage by itself), so an enable made before
+                # the DBW subscribed waits for it, for ENABLE_WAIT s at most.
+                self._enable_pending_until = rospy.get_time() + ENABLE_WAIT
+                self._flush_enable()
             elif ev is Event.DISABLE:
+                self._enable_pending_until = None
                 rospy.loginfo("vehicle_controller: drive_on off -> disable")
                 self.pub_disable.publish(Empty())
+
+    def _flush_enable(self) -> None:
+        if self._enable_pending_until is None:
+            return
+        if self.pub_enable.get_num_connections() > 0:
+            rospy.loginfo("vehicle_controller: drive_on -> enable")
+            self.pub_enable.publish(Empty())
+            self._enable_pending_until = None
+        elif rospy.get_time() > self._enable_pending_until:
+            rospy.logwarn("vehicle_controller: nobody subscribes vehicle/enable; enable not sent")
+            self._enable_pending_until = None
 
     def _send(self, cmd: Command) -> None:
         if cmd.new_reason:

@@ -50,8 +50,7 @@ class LaneDetectorNode:
         self._latest: Optional[Tuple[Any, LaneEstimate]] = None  # (header, estimate) of the async worker
         self._wake = threading.Event()
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
-        self.bridge = ReconfigureBridge(getattr(cfg_module, "%sConfig" % cls.Config.CFG), [cls.Config],
-                                        self._on_config)
+        self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config)
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "image_raw"
         if self.is_async:
             self._worker = threading.Thread(target=self._work, name="detector_worker", daemon=True)

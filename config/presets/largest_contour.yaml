@@ -1,0 +1,20 @@
+# Preset for the largest_contour detector on the ACTor course camera, loaded by launch/lane_following.launch (at the root
+# namespace: sections are node names) and by `lanefollow trial/study/demo`. Keys are the names in the
+# respective cfg (cfg/Preprocessor.cfg, cfg/LargestContour.cfg, cfg/VehicleController.cfg).
+preprocessor:
+  crop_top_frac: 0.45
+  blur_enable: true
+  blur_kernel: 5
+  threshold_lower: 180
+  threshold_upper: 255
+lane_detector:
+  dilate_iterations: 3
+  dilate_kernel_px: 5
+  follow_side: right
+  search_half_only: true
+  min_area_frac: 0.002
+  offset_top_frac: 0.28
+  offset_bottom_frac: 0.53
+vehicle_controller:
+  sensitivity: 1.0
+  stale_timeout: 0.15

@@ -1,0 +1,203 @@
+"""``lanefollow trial``, ``lanefollow study`` and ``lanefollow demo``: the paper's experiments (section VIII)."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from dataclasses import replace
+from typing import Any, Dict, List, Optional
+
+from lane_following.evaluation.trial import DEFAULT_SPEED, TrialSetup, run_trial, trial_summary_row
+
+ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("trial", help="run the paper's 5-lap trial in the simulator (lock-step or ROS)",
+                       description="A 5-lap trial on one lane (outer 2.0 m/s, inner 1.5 m/s by default). A lane "
+                                   "departure or a stop ends an attempt; up to --attempts attempts (paper Table I).")
+    _trial_args(p)
+    p.add_argument("--ros", action="store_true",
+                   help="ROS mode: roslaunch the four nodes + simulator, record a bag, score it")
+    p.add_argument("--record-camera", action="store_true", help="ROS mode: also record image_raw in the bag")
+    p.add_argument("--bag", default=None, help="ROS mode: bag path (default OUT/trial.bag)")
+    p.add_argument("--out", default="out/trial", help="ROS mode: output folder")
+    p.set_defaults(func=run_trial_cmd)
+
+    s = sub.add_parser("study", help="regenerate the paper's results for all algorithms (tables, plots, report)",
+                       description="Table I (attempts), lap times, top speeds, adaptability across conditions, time "
+                                   "per frame and comfort, Fig. 11/12 plots and a Markdown report in --out.")
+    s.add_argument("--out", default="out/study")
+    s.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
+    s.add_argument("--lanes", nargs="+", default=["outer", "inner"], choices=["outer", "inner"])
+    s.add_argument("--laps", type=int, default=5)
+    s.add_argument("--attempts", type=int, default=5)
+    s.add_argument("--course", default="lot_h_replica")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--top-speed-laps", type=int, default=5)
+    s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
+    s.add_argument("--conditions", nargs="*", default=None, help="conditions for adaptability (default: all)")
+    s.add_argument("--condition-laps", type=int, default=1)
+    s.add_argument("--latency-ms", type=float, default=None,
+                   help="fixed per-frame latency (deterministic); default: each frame's measured time")
+    s.add_argument("--processes", type=int, default=2, help="worker processes (default 2: both cores)")
+    s.set_defaults(func=run_study_cmd)
+
+    d = sub.add_parser("demo", help="the quick-start: a default trial (DBSCAN, both lanes, embedded course)",
+                       description="Headless closed-loop demo: DBSCAN drives 5 laps of each lane of the embedded Lot H "
+                                   "replica; prints the summary table and writes a report to --out.")
+    d.add_argument("--algorithm", default="dbscan", choices=ALGORITHMS)
+    d.add_argument("--lanes", nargs="+", default=["outer", "inner"], choices=["outer", "inner"])
+    d.add_argument("--laps", type=int, default=5)
+    d.add_argument("--course", default="lot_h_replica")
+    d.add_argument("--condition", default="")
+    d.add_argument("--out", default="out/demo")
+    d.set_defaults(func=run_demo_cmd)
+
+
+def _trial_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algorithm", "-a", required=True, choices=ALGORITHMS)
+    p.add_argument("--lane", default="outer", choices=["outer", "inner"])
+    p.add_argument("--laps", type=int, default=5)
+    p.add_argument("--speed", type=float, default=None, help="m/s (default: outer 2.0, inner 1.5)")
+    p.add_argument("--course", default="lot_h_replica", help="lot_h_replica, or a course YAML")
+    p.add_argument("--condition", default="", help="comma-separated condition names (e.g. tree_shadows,sun_glare)")
+    p.add_argument("--attempts", type=int, default=5)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default=None, help="preset YAML (default config/presets/ALGORITHM.yaml)")
+    p.add_argument("--latency-ms", type=float, default=None,
+                   help="fixed per-frame latency (deterministic); default: each frame's measured time")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+class _Bar:
+    """A progress bar on stderr (tqdm when available)."""
+
+    def __init__(self, total: float, desc: str) -> None:
+        try:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, desc=desc, unit="%", file=sys.stderr, leave=False,
+                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+        except ImportError:  # pragma: no cover
+            self._bar = None
+        self._n = 0.0
+
+    def update_to(self, value: float) -> None:
+        if self._bar is not None:
+            self._bar.update(value - self._n)
+        self._n = value
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _conditions(text: str) -> tuple:
+    return tuple(c.strip() for c in text.split(",") if c.strip() and c.strip() != "clear")
+
+
+def _preset(algorithm: str, path: Optional[str]) -> Dict[str, Any]:
+    from lane_following.resources import load_preset
+
+    return load_preset(algorithm, path)
+
+
+def _table(rows: List[Dict[str, Any]]) -> str:
+    if not rows:
+        return ""
+    cols = list(rows[0].keys())
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return "%.3g" % v if abs(v) < 1000 else "%.0f" % v
+        return "-" if v is None else str(v)
+
+    cells = [[fmt(r.get(c)) for c in cols] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(cols)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(cols, widths))]
+    lines.append("  ".join("-" * w for w in widths))
+    lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths)) for row in cells]
+    return "\n".join(lines)
+
+
+def _run_one(args: Any, lane: str, laps: int, quiet: bool = False) -> Any:
+    setup = TrialSetup(algorithm=args.algorithm, lane=lane, laps=laps, speed=getattr(args, "speed", None),
+                       course=args.course, conditions=_conditions(getattr(args, "condition", "") or ""),
+                       attempts=getattr(args, "attempts", 5), seed=getattr(args, "seed", 0),
+                       latency_ms=getattr(args, "latency_ms", None))
+    bar = None if quiet else _Bar(100.0, "%s %s lane" % (args.algorithm, lane))
+    try:
+        return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)),
+                         progress=None if bar is None else (lambda f: bar.update_to(100.0 * f)))
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def run_trial_cmd(args: Any) -> int:
+    if args.ros:
+        from lane_following.evaluation.ros_trial import run_ros_trial
+
+        result = run_ros_trial(args)
+    else:
+        result = _run_one(args, args.lane, args.laps, quiet=args.json)
+    d = result.to_dict() if hasattr(result, "to_dict") else result
+    if args.json:
+        print(json.dumps(d, indent=1))
+    else:
+        print(_table([trial_summary_row(result)]) if hasattr(result, "to_dict") else json.dumps(d, indent=1))
+    return 0 if d.get("completed") else 3
+
+
+def run_study_cmd(args: Any) -> int:
+    from lane_following.evaluation.study import DEFAULT_CONDITIONS, StudyPlan, run_study, write_report
+
+    presets = {a: _preset(a, None) for a in args.algorithms}
+    plan = StudyPlan(algorithms=tuple(args.algorithms), lanes=tuple(args.lanes), laps=args.laps,
+                     attempts=args.attempts, course=args.course, seed=args.seed,
+                     top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
+                     conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),
+                     condition_laps=args.condition_laps)
+    if args.no_top_speed:
+        plan = replace(plan, top_speeds={})
+    from lane_following.evaluation.study import plan_jobs
+
+    n_jobs = len(plan_jobs(plan))
+    t0 = time.time()
+    try:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_jobs, desc="study trials", file=sys.stderr)
+        results = run_study(plan, processes=args.processes, progress=lambda n, total: bar.update(1))
+        bar.close()
+    except ImportError:  # pragma: no cover
+        results = run_study(plan, processes=args.processes)
+    path = write_report(results, plan, args.out)
+    with open(path) as fh:
+        print(fh.read())
+    print("study: %d trials in %.0f s -> %s" % (n_jobs, time.time() - t0, path))
+    return 0
+
+
+def run_demo_cmd(args: Any) -> int:
+    from lane_following.evaluation.study import StudyPlan, write_report
+
+    rows, results = [], []
+    args.attempts, args.seed, args.latency_ms, args.speed, args.preset = 1, 0, None, None, None
+    for lane in args.lanes:
+        res = _run_one(args, lane, args.laps)
+        results.append(("table", TrialSetup(algorithm=args.algorithm, lane=lane, laps=args.laps), res))
+        rows.append(trial_summary_row(res))
+    print(_table(rows))
+    plan = StudyPlan(algorithms=(args.algorithm,), lanes=tuple(args.lanes), laps=args.laps, attempts=1,
+                     course=args.course, top_speeds={}, conditions=())
+    os.makedirs(args.out, exist_ok=True)
+    path = write_report(results, plan, args.out)
+    print("report: %s" % path)
+    return 0 if all(r["completed"] for r in rows) else 3
+
+
+__all__ = ["register", "DEFAULT_SPEED"]

@@ -1,0 +1,299 @@
+"""The paper's experiments for every algorithm (section VIII), as one study: tables, plots, a report.
+
+- Table I: attempts needed to complete 5 consecutive laps, per algorithm x lane (outer 2.0 m/s, inner 1.5 m/s).
+- Lap times, cross-track error, time per frame, comfort (IMU yaw rate, GPS-derived speed/acceleration).
+- Top speed: the highest speed of a grid at which each algorithm still completes the laps (paper: 3.5 m/s
+  outer, 2.5 m/s inner for K-Means and DBSCAN).
+- Adaptability: success across the simulator's conditions (lighting, shadows, glare, puddles, faded paint...).
+- Fig. 11 (speed and acceleration over one lap) and Fig. 12 (yaw rate over one lap) as PNG.
+
+Trials are independent, so they run in a process pool (both cores of the target laptop-class machine).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from lane_following.evaluation.trial import DEFAULT_SPEED, TrialResult, TrialSetup, run_trial
+
+PAPER_TABLE_I = {  # attempts needed (paper Table I)
+    "deeplsd": {"inner": 5, "outer": 1}, "dbscan": {"inner": 1, "outer": 1}, "kmeans": {"inner": 2, "outer": 1},
+    "lsrl": {"inner": 2, "outer": 5}, "largest_contour": {"inner": 2, "outer": 3}}
+PAPER_TOP_SPEED = {"outer": 3.5, "inner": 2.5}  # m/s, K-Means and DBSCAN (paper section IX)
+DEFAULT_CONDITIONS = ("sunny", "cloudy", "tree_shadows", "sun_glare", "puddles", "faded_paint", "potholes",
+                      "sensor_noise", "blur", "varying_light")
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    algorithms: Tuple[str, ...]
+    lanes: Tuple[str, ...] = ("outer", "inner")
+    laps: int = 5
+    attempts: int = 5
+    course: str = "lot_h_replica"
+    seed: int = 0
+    top_speeds: Dict[str, Tuple[float, ...]] = field(default_factory=lambda: {
+        "outer": (2.0, 2.5, 3.0, 3.5, 4.0, 4.5, 5.0), "inner": (1.5, 2.0, 2.5, 3.0, 3.5, 4.0)})
+    top_speed_laps: int = 5
+    conditions: Tuple[str, ...] = DEFAULT_CONDITIONS
+    condition_lane: str = "outer"
+    condition_laps: int = 1
+    latency_ms: Optional[float] = None
+    presets: Dict[str, Dict[str, Any]] = field(default_factory=dict)
+
+
+def _job(args: Tuple[str, TrialSetup, Dict[str, Any]]) -> Tuple[str, TrialSetup, TrialResult]:
+    kind, setup, preset = args
+    return kind, setup, run_trial(setup, preset=preset)
+
+
+def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
+    jobs = []  # type: List[Tuple[str, TrialSetup, Dict[str, Any]]]
+    for alg in plan.algorithms:
+        preset = plan.presets.get(alg, {})
+        base = TrialSetup(algorithm=alg, laps=plan.laps, attempts=plan.attempts, course=plan.course,
+                          seed=plan.seed, latency_ms=plan.latency_ms)
+        for lane in plan.lanes:
+            jobs.append(("table", replace(base, lane=lane), preset))
+            for v in plan.top_speeds.get(lane, ()):
+                if v > DEFAULT_SPEED[lane] + 1e-9:  # the paper's speed itself is the Table I run
+                    jobs.append(("top_speed", replace(base, lane=lane, speed=v, attempts=1, laps=plan.top_speed_laps,
+                                                      record_signals=False), preset))
+        for cond in plan.conditions:
+            jobs.append(("condition", replace(base, lane=plan.condition_lane, conditions=(cond,), attempts=1,
+                                              laps=plan.condition_laps, record_signals=False), preset))
+    return jobs
+
+
+def run_study(plan: StudyPlan, processes: int = 2,
+              progress: Optional[Callable[[int, int], None]] = None) -> List[Tuple[str, TrialSetup, TrialResult]]:
+    """Run every trial of the plan (in ``processes`` worker processes; 1 = in this process)."""
+    jobs = plan_jobs(plan)
+    results = []  # type: List[Tuple[str, TrialSetup, TrialResult]]
+    # Longest jobs first keeps both workers busy until the end.
+    order = sorted(range(len(jobs)), key=lambda i: -_cost(jobs[i][1]))
+    if processes <= 1:
+        for n, i in enumerate(order):
+            results.append(_job(jobs[i]))
+            if progress:
+                progress(n + 1, len(jobs))
+    else:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        with ctx.Pool(processes, initializer=_worker_init) as pool:
+            for n, res in enumerate(pool.imap_unordered(_job, [jobs[i] for i in order])):
+                results.append(res)
+                if progress:
+                    progress(n + 1, len(jobs))
+    return results
+
+
+def _worker_init() -> None:
+    # One BLAS/OpenMP/torch thread per worker: the pool itself uses the cores.
+    os.environ["OMP_NUM_THREADS"] = "1"
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover
+        pass
+    try:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover
+        pass
+
+
+def _cost(setup: TrialSetup) -> float:
+    w = 20.0 if setup.algorithm == "deeplsd" else 1.0
+    return w * setup.laps * setup.attempts / setup.lane_speed()
+
+
+# ------------------------------------------------------------------------------------------ tables
+
+def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: StudyPlan) -> Dict[str, Any]:
+    table = {}  # type: Dict[str, Dict[str, Any]]
+    top = {}  # type: Dict[str, Dict[str, Any]]
+    cond = {}  # type: Dict[str, Dict[str, bool]]
+    for kind, setup, res in results:
+        alg = setup.algorithm
+        if kind == "table":
+            table.setdefault(alg, {})[setup.lane] = res.to_dict()
+        elif kind == "top_speed":
+            top.setdefault(alg, {}).setdefault(setup.lane, {})[setup.lane_speed()] = res.completed
+        else:
+            cond.setdefault(alg, {})[setup.conditions[0]] = res.completed
+    top_speed = {}  # type: Dict[str, Dict[str, Optional[float]]]
+    for alg in plan.algorithms:
+        top_speed[alg] = {}
+        for lane in plan.lanes:
+            ok = dict(top.get(alg, {}).get(lane, {}))
+            base = table.get(alg, {}).get(lane)
+            if base is not None:
+                ok[DEFAULT_SPEED[lane]] = bool(base["completed"])
+            best = None
+            for v in sorted(ok):  # the highest speed of an unbroken run of successes from the paper's speed
+                if ok[v]:
+                    best = v
+                else:
+                    break
+            top_speed[alg][lane] = best
+    return {"table": table, "top_speed": top_speed, "conditions": cond,
+            "top_speed_grid": {lane: list(plan.top_speeds.get(lane, ())) for lane in plan.lanes},
+            "plan": {"algorithms": list(plan.algorithms), "lanes": list(plan.lanes), "laps": plan.laps,
+                     "attempts": plan.attempts, "course": plan.course, "seed": plan.seed,
+                     "top_speed_laps": plan.top_speed_laps, "condition_laps": plan.condition_laps,
+                     "conditions": list(plan.conditions)}}
+
+
+def _fmt(v: Any, nd: int = 2) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return ("%." + str(nd) + "f") % v
+    return str(v)
+
+
+def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str:
+    plan = summary["plan"]
+    algs, lanes = plan["algorithms"], plan["lanes"]
+    out = ["# lane_following study", "",
+           "Lock-step simulation of the paper's experiments on `%s` (seed %d): %d laps per trial, up to %d attempts."
+           % (plan["course"], plan["seed"], plan["laps"], plan["attempts"]), ""]
+    out += ["## Table I: attempts needed (ours / paper)", "",
+            "| lane | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
+    for lane in lanes:
+        cells = []
+        for a in algs:
+            d = summary["table"].get(a, {}).get(lane)
+            ours = "-" if d is None else (str(d["attempts"]) if d["completed"] else "failed (%d)" % d["attempts"])
+            cells.append("%s / %s" % (ours, PAPER_TABLE_I.get(a, {}).get(lane, "-")))
+        out.append("| %s | %s |" % (lane, " | ".join(cells)))
+    out += ["", "## Trials at the paper's speeds", "",
+            "| algorithm | lane | speed m/s | completed | mean lap s | mean abs CTE m | max abs CTE m | "
+            "frame ms p50 | frame ms p99 | speed std | yaw-rate std | yaw-rate deriv RMS | counter-steer peaks |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for a in algs:
+        for lane in lanes:
+            d = summary["table"].get(a, {}).get(lane)
+            if d is None:
+                continue
+            c = d.get("comfort") or {}
+            out.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+                a, lane, _fmt(d["speed"], 1), _fmt(d["completed"]), _fmt(d["mean_lap_time_s"], 1),
+                _fmt(d["mean_abs_cte_m"], 3), _fmt(d["max_abs_cte_m"], 3), _fmt(d["frame_ms_p50"]),
+                _fmt(d["frame_ms_p99"]), _fmt(c.get("speed_std"), 3), _fmt(c.get("yaw_rate_std"), 3),
+                _fmt(c.get("yaw_rate_deriv_rms"), 3), _fmt(c.get("counter_steer_peaks"))))
+    out += ["", "## Top speed completing %d laps (m/s; grid %s)" % (plan["top_speed_laps"], summary["top_speed_grid"]),
+            "", "| algorithm | " + " | ".join(lanes) + " |", "|---|" + "---|" * len(lanes)]
+    for a in algs:
+        out.append("| %s | %s |" % (a, " | ".join(_fmt(summary["top_speed"].get(a, {}).get(lane), 1)
+                                               for lane in lanes)))
+    out.append("")
+    out.append("Paper (K-Means and DBSCAN): %.1f m/s outer, %.1f m/s inner." % (PAPER_TOP_SPEED["outer"],
+                                                                               PAPER_TOP_SPEED["inner"]))
+    if summary["conditions"]:
+        conds = plan["conditions"]
+        out += ["", "## Adaptability: %d lap(s) completed under each condition" % plan["condition_laps"], "",
+                "| algorithm | " + " | ".join(conds) + " | share |", "|---|" + "---|" * (len(conds) + 1)]
+        for a in algs:
+            row = summary["conditions"].get(a, {})
+            share = np.mean([bool(row.get(c)) for c in conds]) if conds else float("nan")
+            out.append("| %s | %s | %.0f%% |" % (a, " | ".join(_fmt(row.get(c)) for c in conds), 100 * share))
+    if figures:
+        out += ["", "## Figures", ""] + ["![%s](%s)" % (os.path.basename(f), os.path.basename(f)) for f in figures]
+    return "\n".join(out) + "\n"
+
+
+# ------------------------------------------------------------------------------------------ plots
+
+def _one_lap(sig: Mapping[str, np.ndarray], lap_times: Sequence[float]) -> Tuple[float, float]:
+    """Window of the second lap (the first includes the start), else the run."""
+    t = sig["t"]
+    if len(lap_times) >= 2:
+        t0 = float(t[0]) + float(lap_times[0])
+        return t0, t0 + float(lap_times[1])
+    return float(t[0]), float(t[-1])
+
+
+def write_figures(results: Sequence[Tuple[str, TrialSetup, TrialResult]], out_dir: str) -> List[str]:
+    """Fig. 11 (speed + acceleration over one lap) and Fig. 12 (yaw rate over one lap), per lane."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []  # type: List[str]
+    by_lane = {}  # type: Dict[str, List[TrialResult]]
+    for kind, _, res in results:
+        if kind == "table" and res.final.signals:
+            by_lane.setdefault(res.lane, []).append(res)
+    for lane, runs in sorted(by_lane.items()):
+        runs.sort(key=lambda r: r.algorithm)
+        fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+        fig2, ax2 = plt.subplots(1, 1, figsize=(9, 3.8))
+        for r in runs:
+            sig = r.final.signals
+            t0, t1 = _one_lap(sig, r.final.lap_times_s)
+            gps_speed = _gps_speed(sig["gps"])
+            if gps_speed is not None:
+                tv, v = gps_speed
+                m = (tv >= t0) & (tv <= t1)
+                axes[0].plot(tv[m] - t0, v[m], label=r.algorithm, lw=1.2)
+                if m.sum() > 2:
+                    a = np.diff(v[m]) / np.maximum(np.diff(tv[m]), 1e-6)
+                    axes[1].plot(tv[m][:-1] - t0, a, lw=0.9, label=r.algorithm)
+            ti, wz = sig["imu_t"], sig["imu_wz"]
+            m = (ti >= t0) & (ti <= t1)
+            ax2.plot(ti[m] - t0, wz[m], lw=0.8, label=r.algorithm)
+        axes[0].axhline(DEFAULT_SPEED[lane], color="k", ls=":", lw=0.8)
+        axes[0].set_ylabel("speed (m/s, GPS)")
+        axes[1].set_ylabel("acceleration (m/s$^2$)")
+        axes[1].set_xlabel("time in lap (s)")
+        axes[0].legend(ncol=5, fontsize=8)
+        axes[0].set_title("Speed and acceleration over one lap, %s lane (cf. paper Fig. 11)" % lane)
+        fig.tight_layout()
+        p = os.path.join(out_dir, "fig11_speed_accel_%s.png" % lane)
+        fig.savefig(p, dpi=110)
+        paths.append(p)
+        ax2.set_ylabel("yaw rate (rad/s, IMU)")
+        ax2.set_xlabel("time in lap (s)")
+        ax2.legend(ncol=5, fontsize=8)
+        ax2.set_title("Yaw rate over one lap, %s lane (cf. paper Fig. 12)" % lane)
+        fig2.tight_layout()
+        p = os.path.join(out_dir, "fig12_yaw_rate_%s.png" % lane)
+        fig2.savefig(p, dpi=110)
+        paths.append(p)
+        plt.close(fig)
+        plt.close(fig2)
+    return paths
+
+
+def _gps_speed(gps: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """Paper eq. 2: v_i = d_i / (t_i - t_{i-1}) with haversine distances."""
+    if gps.shape[0] < 3:
+        return None
+    from lane_following.evaluation.signals import speed_from_fixes
+
+    return speed_from_fixes(gps[:, 0], gps[:, 1], gps[:, 2])
+
+
+def write_report(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: StudyPlan, out_dir: str) -> str:
+    os.makedirs(out_dir, exist_ok=True)
+    summary = summarize(results, plan)
+    figures = write_figures(results, out_dir)
+    with open(os.path.join(out_dir, "study.json"), "w") as fh:
+        json.dump(summary, fh, indent=1, default=float)
+    path = os.path.join(out_dir, "report.md")
+    with open(path, "w") as fh:
+        fh.write(markdown_report(summary, figures))
+    return path

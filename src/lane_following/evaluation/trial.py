@@ -1,0 +1,336 @@
+"""The paper's trial (section VIII), stepped in lock-step without ROS.
+
+A trial is 5 consecutive laps on one lane of a course (outer at 2.0 m/s, inner at 1.5 m/s by default,
+as in the paper).  The same core modules the nodes wrap are chained here: simulator camera ->
+:class:`~lane_following.preprocess.Preprocessor` -> detector -> :class:`VehicleControllerCore` -> simulator
+DBW interface.  Each frame's estimate reaches the controller only after the frame's processing time
+(measured on this machine, or a fixed ``latency_ms``), so a slow detector steers late exactly as it would
+on the car; the controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane departure (any
+wheel over a lane boundary), a stop, or the time limit; ``attempts`` retries with a new start point and
+seed, and the number needed is the paper's Table I entry.
+
+Deterministic for a seed when ``latency_ms`` is fixed; with measured latency the timing noise of the
+machine enters through the delays only.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from lane_following.control.controller import Event, VehicleControllerConfig, VehicleControllerCore
+from lane_following.detectors.base import LaneDetector, LaneEstimate, create
+from lane_following.preprocess import PreprocessConfig, Preprocessor
+from lane_following.sim.world import SimulatorConfig, Simulator, make_course
+
+DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
+PHYSICS_DT = 0.01  # s: simulation step (the controller's timer runs on it)
+STOP_SPEED = 0.05  # m/s: below this for STOP_TIME after the start counts as a stop
+STOP_TIME = 3.0  # s
+START_GRACE = 5.0  # s: a stop is not judged before this (the vehicle is still accelerating)
+
+
+class TrialError(ValueError):
+    """A bad trial request (unknown lane or algorithm, laps < 1...)."""
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One attempt at the laps.
+
+    Attributes:
+        seed: the simulator/conditions seed used.
+        start_s: arc length where the attempt started (m).
+        completed: all laps done without departure or stop.
+        end_reason: "completed", "departure", "stopped", "timeout".
+        laps_completed, lap_times_s: laps timed across the start line.
+        duration_s: simulated time.
+        mean_abs_cte_m, max_abs_cte_m: cross-track error of the rear axle.
+        departures: lane departures (0 or 1: the first ends the attempt).
+        top_speed_mps: highest speed reached.
+        frame_ms: per-frame processing time (preprocess + detect) samples, ms.
+        status_counts: LaneStatus name -> frames.
+        signals: time series for comfort metrics and plots (t, speed, yaw rate, cte; IMU/GPS samples).
+    """
+
+    seed: int
+    start_s: float
+    completed: bool
+    end_reason: str
+    laps_completed: int
+    lap_times_s: Tuple[float, ...]
+    duration_s: float
+    mean_abs_cte_m: float
+    max_abs_cte_m: float
+    departures: int
+    top_speed_mps: float
+    frame_ms: Tuple[float, ...] = field(repr=False)
+    status_counts: Dict[str, int] = field(default_factory=dict)
+    signals: Dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """The paper's trial outcome: attempts needed and the successful (or last) attempt's metrics."""
+
+    algorithm: str
+    lane: str
+    speed: float
+    laps: int
+    course: str
+    conditions: Tuple[str, ...]
+    attempts: int
+    completed: bool
+    attempt_results: Tuple[Attempt, ...] = field(repr=False)
+    comfort: Dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def final(self) -> Attempt:
+        return self.attempt_results[-1]
+
+    def to_dict(self) -> Dict[str, Any]:
+        a = self.final
+        frame_ms = np.asarray([m for r in self.attempt_results for m in r.frame_ms], float)
+        return {
+            "algorithm": self.algorithm, "lane": self.lane, "speed": self.speed, "laps": self.laps,
+            "course": self.course, "conditions": list(self.conditions),
+            "attempts": self.attempts, "completed": self.completed,
+            "laps_completed": a.laps_completed, "lap_times_s": [round(x, 3) for x in a.lap_times_s],
+            "mean_lap_time_s": (round(float(np.mean(a.lap_times_s)), 3) if a.lap_times_s else None),
+            "end_reason": a.end_reason, "departures": sum(r.departures for r in self.attempt_results),
+            "mean_abs_cte_m": round(a.mean_abs_cte_m, 4), "max_abs_cte_m": round(a.max_abs_cte_m, 4),
+            "top_speed_mps": round(a.top_speed_mps, 3), "duration_s": round(a.duration_s, 2),
+            "frame_ms_p50": _pct(frame_ms, 50), "frame_ms_p99": _pct(frame_ms, 99),
+            "status_counts": dict(a.status_counts),
+            "attempt_log": [{"seed": r.seed, "start_s": round(r.start_s, 2), "end_reason": r.end_reason,
+                             "laps_completed": r.laps_completed, "duration_s": round(r.duration_s, 2)}
+                            for r in self.attempt_results],
+            "comfort": self.comfort,
+        }
+
+
+def _pct(values: np.ndarray, q: float) -> Optional[float]:
+    return round(float(np.percentile(values, q)), 3) if values.size else None
+
+
+@dataclass(frozen=True)
+class TrialSetup:
+    """Everything that defines a trial besides the algorithm's own parameters."""
+
+    algorithm: str
+    lane: str = "outer"
+    laps: int = 5
+    speed: Optional[float] = None  # m/s; None = DEFAULT_SPEED[lane]
+    course: str = "lot_h_replica"
+    conditions: Tuple[str, ...] = ()
+    attempts: int = 5
+    seed: int = 0
+    latency_ms: Optional[float] = None  # None = measured processing time of each frame
+    time_limit_factor: float = 2.0  # time limit = factor * laps * lap length / speed + 20 s
+    record_signals: bool = True
+
+    def lane_speed(self) -> float:
+        return float(DEFAULT_SPEED[self.lane] if self.speed is None else self.speed)
+
+
+def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
+              detector_factory: Optional[Callable[[], LaneDetector]] = None,
+              course: Any = None, progress: Optional[Callable[[float], None]] = None) -> TrialResult:
+    """Run up to ``setup.attempts`` attempts until one completes ``setup.laps`` laps.
+
+    Args:
+        setup: the trial.
+        preset: parameter sections named after the nodes, ``preprocessor``, ``lane_detector``,
+            ``vehicle_controller``, ``simulator`` (keys = the respective cfg names): the same per-algorithm
+            YAML preset (``config/presets/<algorithm>.yaml``) that the launch files load.
+        detector_factory: build the detector (tests inject one); default: the registry's ``setup.algorithm``.
+        course: a ready course object (else built from ``setup.course``).
+        progress: called with the fraction done (0..1) of the current attempt, now and then.
+    """
+    if setup.lane not in DEFAULT_SPEED:
+        raise TrialError("lane must be outer or inner, got %r" % setup.lane)
+    if setup.laps < 1 or setup.attempts < 1:
+        raise TrialError("laps and attempts must be >= 1")
+    preset = dict(preset or {})
+    speed = setup.lane_speed()
+    if not (math.isfinite(speed) and speed > 0):
+        raise TrialError("speed must be > 0, got %r" % speed)
+    sim_cfg = SimulatorConfig.from_mapping(dict(preset.get("simulator", {}), lane=setup.lane, course=setup.course))
+    if course is None:
+        course = make_course(setup.course, seed=setup.seed)
+    lane_len = course.lanes[setup.lane].length_m
+    pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}))
+    ctrl_values = dict(preset.get("vehicle_controller", {}))
+    ctrl_values.update(drive_on=True, speed=speed, speed_limit=max(speed, float(ctrl_values.get("speed_limit", 0.0))))
+    ctrl_cfg = VehicleControllerConfig.from_mapping(ctrl_values)
+    if detector_factory is None:
+        det_values = preset.get("lane_detector", {})
+
+        def detector_factory() -> LaneDetector:
+            return create(setup.algorithm, det_values)
+
+    rng = np.random.default_rng(setup.seed)
+    attempts: List[Attempt] = []
+    for k in range(setup.attempts):
+        # Each attempt starts somewhere else on the lane with its own noise: a retry on the real course
+        # also started wherever the car was.
+        start_s = 0.0 if k == 0 else float(rng.uniform(0.0, lane_len))
+        seed = setup.seed + 1000 * k
+        sim = Simulator(course, lane=setup.lane, conditions=setup.conditions, seed=seed,
+                        config=replace(sim_cfg, seed=seed))
+        sim.reset(course.start.get(setup.lane, 0.0) + start_s)
+        attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector_factory(),
+                               VehicleControllerCore(replace(ctrl_cfg, drive_on=False)), ctrl_cfg,
+                               lane_len, speed, seed, start_s, progress)
+        attempts.append(attempt)
+        if attempt.completed:
+            break
+    comfort = _comfort(attempts[-1], speed) if setup.record_signals else {}
+    return TrialResult(setup.algorithm, setup.lane, speed, setup.laps, setup.course, tuple(setup.conditions),
+                       len(attempts), attempts[-1].completed, tuple(attempts), comfort)
+
+
+def _apply(sim: Simulator, cmd: Any) -> None:
+    if cmd.mode == "twist":
+        sim.apply_twist(cmd.speed_mps, cmd.yaw_rate_radps)
+    else:
+        sim.apply_steering_cmd(cmd.steering_wheel_angle_rad, cmd.steering_wheel_velocity_radps, cmd.enable)
+        sim.apply_ulc_cmd(cmd.speed_mps, cmd.linear_accel_mps2, cmd.linear_decel_mps2, enable_pedals=cmd.enable)
+
+
+def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: LaneDetector,
+                 ctrl: VehicleControllerCore, ctrl_cfg: VehicleControllerConfig, lane_len: float,
+                 speed: float, seed: int, start_s: float,
+                 progress: Optional[Callable[[float], None]]) -> Attempt:
+    for ev in ctrl.set_config(ctrl_cfg):  # drive_on: false -> true, as from rqt_reconfigure
+        if ev is Event.ENABLE:
+            sim.enable()
+    time_limit = setup.time_limit_factor * setup.laps * lane_len / speed + 20.0
+    pending: List[Tuple[float, float, LaneEstimate]] = []  # (arrival time, capture stamp, estimate)
+    frame_ms: List[float] = []
+    status_counts: Dict[str, int] = {}
+    rec_t: List[float] = []
+    rec_v: List[float] = []
+    rec_cte: List[float] = []
+    rec_wz_true: List[float] = []
+    imu_t: List[float] = []
+    imu_wz: List[float] = []
+    gps: List[Tuple[float, float, float]] = []
+    abs_cte_sum, n_cte, top_speed = 0.0, 0, 0.0
+    slow_since: Optional[float] = None
+    end_reason = "timeout"
+    next_timer = 0.0
+    last_progress = -1.0
+    truth = sim.truth
+    while sim.t < time_limit:
+        t = sim.t
+        if sim.frame_due:
+            frame = sim.render()
+            t0 = time.perf_counter()
+            mask = pre.process(frame).image
+            est = det.detect(mask).estimate
+            ms = (time.perf_counter() - t0) * 1000.0
+            frame_ms.append(ms)
+            status_counts[est.status.name] = status_counts.get(est.status.name, 0) + 1
+            lat = (ms if setup.latency_ms is None else setup.latency_ms) / 1000.0
+            pending.append((t + lat, t, est))
+        while pending and pending[0][0] <= t + 1e-9:
+            _, stamp, est = pending.pop(0)
+            _apply(sim, ctrl.on_lane_center(est, stamp=stamp, now=t))
+        if t >= next_timer - 1e-9:
+            cmd = ctrl.on_timer(t)
+            if cmd is not None:
+                _apply(sim, cmd)
+            next_timer += ctrl.timer_period
+        truth = sim.step(PHYSICS_DT)
+        st = sim.state
+        abs_cte_sum += abs(truth.cte)
+        n_cte += 1
+        top_speed = max(top_speed, st.speed)
+        if setup.record_signals:
+            rec_t.append(truth.t)
+            rec_v.append(st.speed)
+            rec_cte.append(truth.cte)
+            rec_wz_true.append(sim.vehicle.yaw_rate)
+            for s in sim.imu():
+                imu_t.append(s.t)
+                imu_wz.append(s.angular_velocity_z)
+            for g in sim.gps():
+                gps.append((g.t, g.latitude, g.longitude))
+        if truth.departed:
+            end_reason = "departure"
+            break
+        if truth.laps >= setup.laps:
+            end_reason = "completed"
+            break
+        if truth.t > START_GRACE and st.speed < STOP_SPEED:
+            slow_since = truth.t if slow_since is None else slow_since
+            if truth.t - slow_since > STOP_TIME:
+                end_reason = "stopped"
+                break
+        else:
+            slow_since = None
+        if progress is not None:
+            frac = min(1.0, truth.progress / (setup.laps * lane_len)) if lane_len > 0 else 0.0
+            if frac - last_progress >= 0.01:
+                last_progress = frac
+                progress(frac)
+    signals: Dict[str, np.ndarray] = {}
+    if setup.record_signals:
+        signals = {"t": np.asarray(rec_t), "speed": np.asarray(rec_v), "cte": np.asarray(rec_cte),
+                   "yaw_rate_true": np.asarray(rec_wz_true), "imu_t": np.asarray(imu_t),
+                   "imu_wz": np.asarray(imu_wz), "gps": np.asarray(gps).reshape(-1, 3)}
+    return Attempt(seed=seed, start_s=start_s, completed=end_reason == "completed", end_reason=end_reason,
+                   laps_completed=int(truth.laps), lap_times_s=tuple(float(x) for x in truth.lap_times),
+                   duration_s=float(truth.t), mean_abs_cte_m=abs_cte_sum / max(1, n_cte),
+                   max_abs_cte_m=float(truth.max_abs_cte), departures=int(truth.departures),
+                   top_speed_mps=float(top_speed), frame_ms=tuple(frame_ms), status_counts=status_counts,
+                   signals=signals)
+
+
+def _comfort(attempt: Attempt, speed: float) -> Dict[str, Any]:
+    """The paper's comfort metrics on the simulated IMU and GPS, computed as for the real bags."""
+    sig = attempt.signals
+    if not sig or sig["imu_t"].size < 100 or sig["gps"].shape[0] < 10:
+        return {}
+    from lane_following.evaluation import comfort
+    from lane_following.evaluation.signals import speed_from_fixes
+
+    gps = sig["gps"]
+    t_v, v = speed_from_fixes(gps[:, 0], gps[:, 1], gps[:, 2])  # paper eq. 2, as on the real car
+    report = comfort.analyze_signals(sig["imu_t"], sig["imu_wz"], t_v, v, target_speed=speed,
+                                     name="%s trial" % attempt.end_reason)
+    return report.to_dict()
+
+
+def trial_summary_row(result: TrialResult) -> Dict[str, Any]:
+    """The columns of the summary table printed by ``lanefollow trial`` / ``demo``."""
+    d = result.to_dict()
+    c = d.get("comfort") or {}
+    return {"algorithm": d["algorithm"], "lane": d["lane"], "speed": d["speed"], "attempts": d["attempts"],
+            "completed": d["completed"], "laps": d["laps_completed"], "mean_lap_s": d["mean_lap_time_s"],
+            "mean_cte_m": d["mean_abs_cte_m"], "max_cte_m": d["max_abs_cte_m"], "frame_ms_p50": d["frame_ms_p50"],
+            "frame_ms_p99": d["frame_ms_p99"], "yaw_rate_std": c.get("yaw_rate_std"),
+            "speed_std": c.get("speed_std")}
+
+
+def as_jsonable(obj: Any) -> Any:
+    """dataclasses / numpy -> plain JSON types."""
+    if hasattr(obj, "__dataclass_fields__"):
+        return as_jsonable(asdict(obj))
+    if isinstance(obj, dict):
+        return {str(k): as_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [as_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer)):
+        return obj.item()
+    return obj
+
+
+def summarize_many(results: Sequence[TrialResult]) -> List[Dict[str, Any]]:
+    return [trial_summary_row(r) for r in results]
