@@ -1,0 +1,108 @@
+"""Lock-step trials (paper section VIII): a working detector completes a lap, one that sees nothing fails.
+
+Fixed latency makes the runs deterministic, so the assertions are exact where they can be.
+"""
+from __future__ import annotations
+
+import math
+from typing import Optional, Tuple
+
+import numpy as np
+import pytest
+
+from lane_following.detectors.base import LaneDetector, LaneEstimate
+from lane_following.evaluation.study import StudyPlan, markdown_report, plan_jobs, summarize
+from lane_following.evaluation.trial import TrialError, TrialSetup, run_trial
+from lane_following.params import ConfigBase
+from lane_following.resources import load_preset
+
+
+class _Blind(LaneDetector):
+    """Never sees a line: the controller must stop the car (NO_LINES timeout)."""
+
+    name = "blind"
+    Config = ConfigBase
+
+    def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
+        return LaneEstimate.none(image.shape[1], image.shape[0]), None
+
+
+@pytest.fixture(scope="module")
+def kmeans_lap():
+    setup = TrialSetup(algorithm="kmeans", lane="outer", laps=1, attempts=1, latency_ms=5.0)
+    return run_trial(setup, preset=load_preset("kmeans"))
+
+
+def test_working_detector_completes_a_lap(kmeans_lap) -> None:
+    d = kmeans_lap.to_dict()
+    assert d["completed"] and d["laps_completed"] == 1 and d["attempts"] == 1
+    assert d["end_reason"] == "completed" and d["departures"] == 0
+    # ~99 m at 2 m/s plus the start-up: the lap time is the course length over the speed, give or take.
+    assert 45.0 < d["lap_times_s"][0] < 60.0
+    assert d["max_abs_cte_m"] < 1.5 - 0.775  # the wheels stayed inside the 3 m lane (track 1.55 m)
+    assert d["frame_ms_p50"] > 0
+
+
+def test_trial_comfort_metrics_come_from_the_simulated_imu_and_gps(kmeans_lap) -> None:
+    c = kmeans_lap.to_dict()["comfort"]
+    assert c["direction"] == "ccw"  # the outer lane is driven counter-clockwise
+    assert abs(c["laps"] - 1.0) < 0.15  # integrated yaw ~ 2 pi
+    assert abs(c["speed_mean"] - 2.0) < 0.2
+
+
+def test_blind_detector_fails_every_attempt() -> None:
+    setup = TrialSetup(algorithm="blind", lane="inner", laps=1, attempts=2, latency_ms=5.0, record_signals=False)
+    res = run_trial(setup, detector_factory=_Blind)
+    d = res.to_dict()
+    assert not d["completed"] and d["attempts"] == 2
+    assert d["laps_completed"] == 0
+    assert all(a["end_reason"] == "stopped" for a in d["attempt_log"])
+    assert d["status_counts"] == {"NO_LINES": sum(d["status_counts"].values())}
+
+
+def test_fixed_latency_trial_is_deterministic() -> None:
+    setup = TrialSetup(algorithm="kmeans", lane="inner", laps=1, attempts=1, latency_ms=20.0, record_signals=False,
+                       time_limit_factor=0.2)  # a short window is enough to compare two runs
+    a = run_trial(setup, preset=load_preset("kmeans")).final
+    b = run_trial(setup, preset=load_preset("kmeans")).final
+    assert a.duration_s == b.duration_s and a.mean_abs_cte_m == b.mean_abs_cte_m
+    assert a.status_counts == b.status_counts
+
+
+def test_bad_requests_are_rejected() -> None:
+    with pytest.raises(TrialError):
+        run_trial(TrialSetup(algorithm="kmeans", lane="middle"))
+    with pytest.raises(TrialError):
+        run_trial(TrialSetup(algorithm="kmeans", laps=0))
+    with pytest.raises(TrialError):
+        run_trial(TrialSetup(algorithm="kmeans", speed=float("nan")))
+
+
+def test_study_plan_and_summary_without_running(kmeans_lap) -> None:
+    plan = StudyPlan(algorithms=("kmeans",), lanes=("outer",), laps=1, conditions=("tree_shadows",),
+                     top_speeds={"outer": (2.0, 2.5, 3.0)})
+    kinds = [k for k, _, _ in plan_jobs(plan)]
+    assert kinds.count("table") == 1 and kinds.count("condition") == 1
+    assert kinds.count("top_speed") == 2  # 2.0 m/s is the Table I run itself
+    fake_top = [("top_speed", s, kmeans_lap) for k, s, _ in plan_jobs(plan) if k == "top_speed"]
+    summary = summarize([("table", TrialSetup(algorithm="kmeans", lane="outer"), kmeans_lap)] + fake_top, plan)
+    assert summary["table"]["kmeans"]["outer"]["completed"]
+    assert math.isclose(summary["top_speed"]["kmeans"]["outer"], 3.0)
+    md = markdown_report(summary)
+    assert "Table I" in md and "| outer | 1 / 1 |" in md
+
+
+def test_every_algorithm_has_a_preset_with_valid_values() -> None:
+    from lane_following.control.controller import VehicleControllerConfig
+    from lane_following.detectors import DETECTORS
+    from lane_following.preprocess import PreprocessConfig
+
+    for name in ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd"):
+        p = load_preset(name)
+        assert set(p) <= {"preprocessor", "lane_detector", "vehicle_controller", "simulator"}, name
+        PreprocessConfig.from_mapping(p.get("preprocessor", {}))
+        VehicleControllerConfig.from_mapping(p.get("vehicle_controller", {}))
+        cls = DETECTORS[name]
+        unknown = set(p.get("lane_detector", {})) - set(cls.Config.field_names())
+        assert not unknown, (name, unknown)
+        cls.Config.from_mapping(p.get("lane_detector", {}))
