@@ -1,0 +1,263 @@
+"""``lanefollow detect | bench``: the lane detectors (paper section VI) without a ROS master.
+
+* ``detect --algorithm NAME [--config PRESET] [--debug-out DIR] INPUT...``: preprocessing + detection on
+  image files, folders, videos or bags; one JSON object per frame on stdout.
+* ``bench [--json] [--frames N] [--algorithms ...]``: per detector, latency (p50/p99 ms per frame, with and
+  without preprocessing) on synthetic 640x480 frames, and the lane-centre error against the synthetic
+  ground truth on a generated scene set.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from typing import Any, Dict, List, Optional, Sequence, Tuple
+
+import cv2
+import numpy as np
+
+from lane_following.detectors import DETECTORS, LaneDetector, LaneEstimate, create
+from lane_following.detectors import common
+
+CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
+
+
+def register(subparsers: Any) -> None:
+    d = subparsers.add_parser(
+        "detect", help="run preprocessing + a lane detector over images, folders, videos or bags",
+        description="Run the Preprocessor and one lane detector (paper sections V-VI) on every frame of the "
+                    "inputs and print one JSON object per frame: input, frame, algorithm, status, cx, cy "
+                    "(px in the detector's input, the preprocessed ROI), width, height (of that image), "
+                    "offset ((cx - width/2) / (width/2)), ms (detector time), preprocess_ms, roi "
+                    "([x0, y0, x1, y1] of the ROI in the frame). NaN values are printed as null.")
+    d.add_argument("inputs", nargs="+", metavar="INPUT", help="image file, folder of images, video or ROS 1 bag")
+    d.add_argument("--algorithm", required=True, choices=sorted(_known()), help="detector to run")
+    d.add_argument("--config", help="preset YAML (sections preprocessor: and <algorithm>:) or a preset name in "
+                                    "config/detectors (course, highway); default: the cfg defaults (= course)")
+    d.add_argument("--debug-out", metavar="DIR",
+                   help="write each frame's debug image to DIR/<n>_<stem>_<frame>_<algo>.png (n counts all frames)")
+    d.add_argument("--topic", help="bag image topic (default: the bag's only image topic)")
+    d.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0 = all)")
+    d.set_defaults(func=run_detect)
+
+    b = subparsers.add_parser(
+        "bench", help="detector latency and accuracy on synthetic 640x480 frames",
+        description="For each detector: p50/p99 ms per frame without and with preprocessing on synthetic "
+                    "640x480 frames (lane_following.synth.make_scene_set, every kind: straight, curves, dashed, "
+                    "missing lines, clutter, shadows, glare, noise, sharp curve, opposing lane, faded, hard), "
+                    "then the lane-centre error |cx - true centre| (px, full frame) at the reported row on "
+                    "each scene from a fresh detector: found %, mean and p95. Prints a table.")
+    b.add_argument("--frames", type=int, default=300, help="frames timed per detector (default 300)")
+    b.add_argument("--scenes", type=int, default=56, help="synthetic scenes rendered (default 56 = 4 per kind)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the scene set (default 0)")
+    b.add_argument("--algorithms", nargs="+", metavar="NAME", help="detectors (default: %s)" % " ".join(CLASSICAL))
+    b.add_argument("--config", help="preset YAML or name (default: the cfg defaults = course)")
+    b.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    b.set_defaults(func=run_bench)
+
+
+def _known() -> List[str]:
+    return list(DETECTORS)
+
+
+# --------------------------------------------------------------------------
+# shared
+# --------------------------------------------------------------------------
+
+def _setup(algorithm: str, config: Optional[str]) -> Tuple[Any, LaneDetector]:
+    """The Preprocessor and the detector configured from a preset (cfg defaults without one)."""
+    from lane_following.preprocess import PreprocessConfig, Preprocessor
+
+    preset = common.load_preset(config) if config else {}  # type: Dict[str, Dict[str, Any]]
+    pre_section = preset.get("preprocessor", {})
+    unknown = sorted(set(pre_section) - set(PreprocessConfig.field_names()))
+    if unknown:
+        raise common.PresetError("preset section 'preprocessor' has unknown parameters: %s" % ", ".join(unknown))
+    pre = Preprocessor(PreprocessConfig.from_mapping(pre_section))
+    return pre, create(algorithm, common.detector_config(preset, algorithm))
+
+
+def detector_input(detector: LaneDetector, frame_bgr: np.ndarray, result: Any) -> np.ndarray:
+    """What ``detector`` takes: the preprocessed mask, or (``INPUT = "gray"``) the grayscale ROI."""
+    if detector.INPUT == "gray":
+        x0, y0, x1, y1 = result.roi
+        return cv2.cvtColor(np.ascontiguousarray(frame_bgr[y0:y1, x0:x1]), cv2.COLOR_BGR2GRAY)
+    return result.image
+
+
+def _num(x: float, nd: int = 3) -> Optional[float]:
+    """JSON-safe number: NaN/inf -> None."""
+    return round(float(x), nd) if math.isfinite(x) else None
+
+
+def estimate_record(estimate: LaneEstimate) -> Dict[str, Any]:
+    return {"status": estimate.status.name, "cx": _num(estimate.cx), "cy": _num(estimate.cy),
+            "width": int(estimate.width), "height": int(estimate.height), "offset": _num(estimate.offset, 5),
+            "ms": _num(estimate.processing_ms, 4)}
+
+
+# --------------------------------------------------------------------------
+# detect
+# --------------------------------------------------------------------------
+
+def run_detect(args: argparse.Namespace) -> int:
+    from lane_following.frames import iter_frames
+
+    pre, detector = _setup(args.algorithm, args.config)
+    frames = iter_frames(args.inputs, topic=args.topic)  # checks every input before anything runs
+    if args.debug_out:
+        os.makedirs(args.debug_out, exist_ok=True)
+    for n, frame in enumerate(frames):
+        if args.max_frames and n >= args.max_frames:
+            break
+        t0 = time.perf_counter()
+        result = pre.process(frame.image)
+        pre_ms = (time.perf_counter() - t0) * 1000.0
+        out = detector.detect(detector_input(detector, frame.image, result), debug=bool(args.debug_out))
+        record = {"input": frame.source, "frame": int(frame.index), "algorithm": args.algorithm}
+        record.update(estimate_record(out.estimate))
+        record["preprocess_ms"] = _num(pre_ms, 4)
+        record["roi"] = [int(v) for v in result.roi]
+        print(json.dumps(record), flush=True)
+        if args.debug_out and out.debug is not None:
+            stem = os.path.splitext(os.path.basename(frame.source))[0]
+            path = os.path.join(args.debug_out, "%06d_%s_%06d_%s.png" % (n, stem, frame.index, args.algorithm))
+            if not cv2.imwrite(path, out.debug):
+                raise OSError("cannot write %s" % path)
+    return 0
+
+
+# --------------------------------------------------------------------------
+# bench
+# --------------------------------------------------------------------------
+
+def _percentiles(values: Sequence[float]) -> Tuple[float, float]:
+    if len(values) == 0:
+        return float("nan"), float("nan")
+    arr = np.asarray(values, np.float64)
+    return float(np.percentile(arr, 50)), float(np.percentile(arr, 99))
+
+
+def centre_error_px(estimate: LaneEstimate, roi: Sequence[int], center_x: np.ndarray) -> float:
+    """|cx - true centre| (px) at the estimate's row, in full-frame pixels; NaN without a centre or truth."""
+    if not estimate.has_center:
+        return float("nan")
+    x0, y0 = roi[0], roi[1]
+    row = estimate.cy + y0
+    rows = np.arange(len(center_x), dtype=np.float64)
+    valid = np.isfinite(center_x)
+    if not valid.any() or row < rows[valid][0] or row > rows[valid][-1]:
+        return float("nan")
+    truth = float(np.interp(row, rows[valid], center_x[valid]))
+    return abs(estimate.cx + x0 - truth)
+
+
+def bench_detector(name: str, config: Optional[str], frames: List[Any], results: List[Any],
+                   n_timed: int) -> Dict[str, Any]:
+    """Latency and accuracy of one detector (see the ``bench`` description)."""
+    pre, det = _setup(name, config)
+    inputs = [detector_input(det, f.image, r) for f, r in zip(frames, results)]
+    for x in inputs[: min(len(inputs), 10)]:  # warm-up: caches, first-call costs (sklearn imports, warp matrix)
+        det.detect(x)
+    det.reset()
+    only = []  # type: List[float]
+    cpu = []  # type: List[float]
+    for i in range(n_timed):
+        c0 = time.process_time()
+        only.append(det.detect(inputs[i % len(inputs)]).estimate.processing_ms)
+        # CPU time of the whole process (all threads): what the detector costs, without the time it
+        # spent waiting for a core on a shared machine.
+        cpu.append((time.process_time() - c0) * 1000.0)
+    det.reset()
+    with_pre = []  # type: List[float]
+    for i in range(n_timed):
+        image = frames[i % len(frames)].image
+        t0 = time.perf_counter()
+        r = pre.process(image)
+        det.detect(detector_input(det, image, r))
+        with_pre.append((time.perf_counter() - t0) * 1000.0)
+    errors = []  # type: List[float]
+    by_kind = {}  # type: Dict[str, List[float]]
+    for f, x, r in zip(frames, inputs, results):
+        det.reset()  # each scene alone: no state carried from an unrelated scene
+        err = centre_error_px(det.detect(x).estimate, r.roi, f.center_x)
+        errors.append(err)
+        by_kind.setdefault(getattr(f, "kind", "?"), []).append(err)
+    errs = np.asarray(errors)
+    found = errs[np.isfinite(errs)]
+    p50, p99 = _percentiles(only)
+    cp50, cp99 = _percentiles(cpu)
+    wp50, wp99 = _percentiles(with_pre)
+    return {"algorithm": name, "frames_timed": n_timed, "detect_p50_ms": p50, "detect_p99_ms": p99,
+            "detect_cpu_p50_ms": cp50, "detect_cpu_p99_ms": cp99,
+            "with_preprocess_p50_ms": wp50, "with_preprocess_p99_ms": wp99, "scenes": len(errors),
+            "found_frac": float(len(found)) / max(len(errors), 1),
+            "error_mean_px": float(found.mean()) if len(found) else float("nan"),
+            "error_p95_px": float(np.percentile(found, 95)) if len(found) else float("nan"),
+            "error_by_kind_mean_px": {k: (float(np.nanmean(v)) if np.isfinite(v).any() else None)
+                                      for k, v in ((k, np.asarray(v)) for k, v in by_kind.items())}}
+
+
+class _KindFrame:
+    """A SynthFrame plus the name of its scene kind (for the per-kind breakdown)."""
+
+    def __init__(self, frame: Any, kind: str) -> None:
+        self.image = frame.image
+        self.center_x = frame.center_x
+        self.kind = kind
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    from lane_following.preprocess import PreprocessConfig, Preprocessor
+    from lane_following.synth import make_scene_set, render_road
+
+    if args.frames < 1 or args.scenes < 1:
+        raise ValueError("--frames and --scenes must be >= 1")
+    names = list(args.algorithms) if args.algorithms else list(CLASSICAL)
+    unknown = [n for n in names if n not in DETECTORS]
+    if unknown:
+        raise KeyError("unknown detectors %s; known: %s" % (unknown, ", ".join(sorted(DETECTORS))))
+    kinds = _scene_kinds()
+    scenes = make_scene_set(args.scenes, seed=args.seed)
+    frames = [_KindFrame(render_road(s), kinds[i % len(kinds)] if kinds else "?") for i, s in enumerate(scenes)]
+    preset = common.load_preset(args.config) if args.config else {}
+    pre = Preprocessor(PreprocessConfig.from_mapping(preset.get("preprocessor", {})))
+    results = [pre.process(f.image) for f in frames]
+    rows = [bench_detector(n, args.config, frames, results, args.frames) for n in names]
+    if args.json:
+        print(json.dumps({"size": [640, 480], "scenes": len(frames), "seed": args.seed,
+                          "load_average": os.getloadavg()[0],
+                          "config": args.config or "cfg defaults", "results": rows}, indent=1))
+        return 0
+    print("Lane detectors on synthetic 640x480 frames (%d scenes, seed %d, %s); latency over %d frames"
+          % (len(frames), args.seed, args.config or "cfg defaults", args.frames))
+    print("load average %.2f (%d CPUs): wall-clock times include waiting for a core; cpu = process CPU time"
+          % (os.getloadavg()[0], os.cpu_count() or 0))
+    head = ("algorithm", "det p50", "det p99", "cpu p50", "cpu p99", "+pre p50", "+pre p99", "found", "err mean",
+            "err p95")
+    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % head)
+    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % ("", "ms", "ms", "ms", "ms", "ms", "ms", "%", "px", "px"))
+    for r in rows:
+        print("%-16s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f %6.1f %9.2f %9.2f"
+              % (r["algorithm"], r["detect_p50_ms"], r["detect_p99_ms"], r["detect_cpu_p50_ms"], r["detect_cpu_p99_ms"],
+                 r["with_preprocess_p50_ms"], r["with_preprocess_p99_ms"], 100.0 * r["found_frac"],
+                 r["error_mean_px"], r["error_p95_px"]))
+    kinds_seen = sorted({k for r in rows for k in r["error_by_kind_mean_px"]})
+    print("\nmean error by scene kind (px; - = never found)")
+    print("%-16s " % "kind" + " ".join("%15s" % r["algorithm"] for r in rows))
+    for k in kinds_seen:
+        cells = []
+        for r in rows:
+            v = r["error_by_kind_mean_px"].get(k)
+            cells.append("%15s" % ("-" if v is None else "%.2f" % v))
+        print("%-16s " % k + " ".join(cells))
+    return 0
+
+
+def _scene_kinds() -> Tuple[str, ...]:
+    """The kinds make_scene_set cycles through, in order (for labelling; empty if not exposed)."""
+    from lane_following import synth
+
+    return tuple(getattr(synth, "_KINDS", ()))

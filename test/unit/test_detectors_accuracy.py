@@ -1,0 +1,412 @@
+"""Lane-centre accuracy of the classical detectors (paper section VI) on masks with known lanes.
+
+The masks come from ``detector_frames`` (exact perspective drawings of the course camera's ROI with
+the true lane centre at every row) and, when available, from ``lane_following.synth`` through the real
+Preprocessor. Each detector must put the lane centre within a per-algorithm pixel tolerance of the
+truth at the row it reports; the tolerances are justified next to them.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import detector_frames as F
+from lane_following.detectors import LaneStatus, common, create
+
+CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
+
+# Tolerances (px, in the 640x264 ROI; 1 px = 0.3% of the half-width the controller normalises by).
+TOLERANCE_PX = {
+    # The contour's area centroid lies on the line's centre line for a straight band (the band is
+    # trapezoidal, so ~1 px off); the row-linear offset is exact on flat ground. On an 8 m radius curve
+    # the centroid of the arc moves inside the curve by a fraction of its sagitta: measured 3.8 px.
+    "largest_contour": 5.0,
+    # Hough segments on Canny edges follow both borders of a line, so the least-squares fit is unbiased
+    # on straight lanes (< 1.5 px); a straight fit through a curved line in the bird's-eye view misses
+    # the arc at the look-ahead row by up to ~3.5 px at 8 m radius.
+    "lsrl": 5.0,
+    # Centroids of the white runs on one row are the line centres to rasterisation (< 0.5 px); the band
+    # of 5 rows around a slanted line is symmetric about the search row. Measured < 1 px everywhere.
+    "kmeans": 2.0,
+    # Edge pixels of both borders are clustered; each cluster's fit x(y) is evaluated at a common row
+    # (centre_mode common_row). A short dash piece in an image corner extrapolates worst: 4.2 px.
+    "dbscan": 5.0,
+}
+
+# Cases a detector is known to get wrong, each for a reason the paper states. strict xfail: a change
+# that silently "fixes" (or breaks differently) one of them must be looked at.
+KNOWN_LIMITS = {
+    ("largest_contour", "stop_bar"): "paper VI-1: misled by markings joined to the followed line",
+    ("lsrl", "crack"): "paper VI-2: outliers may still impact the fitted lines",
+}
+# The largest contour follows the right line only: with no right line there is nothing to follow
+# (tested separately below).
+NOT_APPLICABLE = {("largest_contour", "left_only")}
+
+TWO_LINE_CASES = ("straight_solid", "curve_left", "curve_right", "curve_left_r8", "curve_right_r8", "heading",
+                  "stop_bar", "blob", "noise")
+
+
+def _params():
+    out = []
+    for name in CLASSICAL:
+        for c in F.CASES:
+            if (name, c.name) in NOT_APPLICABLE:
+                continue
+            marks = ()
+            if (name, c.name) in KNOWN_LIMITS:
+                marks = (pytest.mark.xfail(strict=True, reason=KNOWN_LIMITS[(name, c.name)]),)
+            out.append(pytest.param(name, c, marks=marks, id="%s-%s" % (name, c.name)))
+    return out
+
+
+def run_case(name: str, case: F.Case, config=None):
+    det = create(name, config)
+    for scene in case.warmup:
+        det.detect(F.lane_mask(scene))
+    return det.detect(case.mask).estimate
+
+
+def error_px(est, scene: F.LaneScene) -> float:
+    assert est.has_center, est
+    return est.cx - F.truth_at(F.true_centre_px(scene), est.cy)
+
+
+@pytest.mark.parametrize("name,case", _params())
+def test_centre_within_tolerance(name: str, case: F.Case) -> None:
+    est = run_case(name, case)
+    err = error_px(est, case.scene)
+    assert abs(err) <= TOLERANCE_PX[name], "%s on %s: error %.1f px (status %s)" % (name, case.name, err,
+                                                                                  est.status.name)
+
+
+@pytest.mark.parametrize("name", ("lsrl", "kmeans", "dbscan"))
+@pytest.mark.parametrize("case_name", TWO_LINE_CASES)
+def test_both_lines_seen_as_two_lines(name: str, case_name: str) -> None:
+    if (name, case_name) in KNOWN_LIMITS:
+        pytest.skip(KNOWN_LIMITS[(name, case_name)])
+    assert run_case(name, F.case(case_name)).status == LaneStatus.TWO_LINES
+
+
+@pytest.mark.parametrize("name", CLASSICAL)
+@pytest.mark.parametrize("case_name", ("right_only", "left_only"))
+def test_one_line_seen_as_one_line(name: str, case_name: str) -> None:
+    if (name, case_name) in NOT_APPLICABLE:
+        pytest.skip("largest_contour follows the right line")
+    assert run_case(name, F.case(case_name)).status == LaneStatus.ONE_LINE
+
+
+# --------------------------------------------------------------------------
+# Largest contour
+# --------------------------------------------------------------------------
+
+def test_largest_contour_follows_the_configured_side() -> None:
+    case = F.case("left_only")
+    assert run_case("largest_contour", case).status == LaneStatus.NO_LINES
+    est = run_case("largest_contour", case, {"follow_side": "left"})
+    assert est.status == LaneStatus.ONE_LINE
+    assert abs(error_px(est, case.scene)) <= TOLERANCE_PX["largest_contour"]
+
+
+def test_largest_contour_static_offset_is_applied_toward_the_lane() -> None:
+    mask = np.zeros((100, 200), np.uint8)
+    mask[20:80, 150:160] = 255  # a bar centred at x = 154.5, y = 49.5
+    cfg = {"offset_top_frac": 0.25, "offset_bottom_frac": 0.25, "dilate_iterations": 0, "min_area_frac": 0.0}
+    est = create("largest_contour", cfg).detect(mask).estimate
+    assert est.cx == pytest.approx(154.5 - 50.0, abs=0.6) and est.cy == pytest.approx(49.5, abs=0.6)
+    left = create("largest_contour", dict(cfg, follow_side="left")).detect(mask[:, ::-1].copy()).estimate
+    assert left.cx == pytest.approx(199 - 154.5 + 50.0, abs=0.6)
+
+
+def test_largest_contour_ignores_contours_below_min_area() -> None:
+    blob = np.zeros((100, 200), np.uint8)
+    blob[50:53, 150:153] = 255  # contour area 4 px^2 < 0.002 * 100 * 200 = 40 px^2
+    assert create("largest_contour", {"dilate_iterations": 0}).detect(blob).estimate.status == LaneStatus.NO_LINES
+    # Dilated 3 times by a 5x5 kernel it grows to 15x15 px: accepted.
+    assert create("largest_contour").detect(blob).estimate.status == LaneStatus.ONE_LINE
+    mask = np.zeros((100, 200), np.uint8)
+    mask[50, 150] = 255  # one pixel: area 0
+    # min_area_frac = 0 accepts it: a zero-area contour has m00 = 0 (the original code divided by it).
+    est = create("largest_contour", {"min_area_frac": 0.0, "dilate_iterations": 0}).detect(mask).estimate
+    assert est.status == LaneStatus.ONE_LINE and est.cy == pytest.approx(50.0)
+
+
+# --------------------------------------------------------------------------
+# K-Means
+# --------------------------------------------------------------------------
+
+def _bars(xs, width=20, shape=(100, 400)):
+    mask = np.zeros(shape, np.uint8)
+    for x in xs:
+        mask[:, x - width // 2: x + width // 2] = 255
+    return mask
+
+
+def test_kmeans_two_lines_centre_is_the_mean_of_the_centroids() -> None:
+    est = create("kmeans").detect(_bars([60, 340])).estimate
+    assert est.status == LaneStatus.TWO_LINES
+    assert est.cx == pytest.approx((59.5 + 339.5) / 2.0, abs=0.01)
+
+
+def test_kmeans_one_line_keeps_the_other_from_state() -> None:
+    det = create("kmeans")
+    det.detect(_bars([60, 340]))
+    est = det.detect(_bars([320])).estimate  # the right line moved left; the left line vanished
+    assert est.status == LaneStatus.ONE_LINE
+    assert est.cx == pytest.approx((59.5 + 319.5) / 2.0, abs=0.01)
+    est = det.detect(_bars([80])).estimate  # now only the left line, which replaces the left centroid
+    assert est.status == LaneStatus.ONE_LINE
+    assert est.cx == pytest.approx((79.5 + 319.5) / 2.0, abs=0.01)
+
+
+def test_kmeans_one_line_without_state_assumes_the_lane_width() -> None:
+    est = create("kmeans").detect(_bars([300])).estimate
+    assert est.status == LaneStatus.ONE_LINE
+    assert est.cx == pytest.approx(299.5 - 0.81 * 400 / 2.0, abs=0.01)
+
+
+def test_kmeans_an_assumed_line_is_reassumed_not_held() -> None:
+    """A line never seen is re-derived from the lane width each frame, so it follows the seen line."""
+    det = create("kmeans")
+    det.detect(_bars([300]))
+    est = det.detect(_bars([320])).estimate
+    assert est.cx == pytest.approx(319.5 - 0.81 * 400 / 2.0, abs=0.01)
+
+
+def test_kmeans_centroids_closer_than_the_gap_are_one_line() -> None:
+    mask = _bars([280, 320], width=16)
+    est = create("kmeans", {"min_lane_gap_frac": 0.15}).detect(mask).estimate  # gap 60 px > 40 px apart
+    assert est.status == LaneStatus.ONE_LINE
+    assert create("kmeans", {"min_lane_gap_frac": 0.05}).detect(mask).estimate.status == LaneStatus.TWO_LINES
+
+
+def test_kmeans_holds_the_previous_centre_for_max_held_frames() -> None:
+    det = create("kmeans", {"max_held_frames": 3})
+    cx = det.detect(_bars([60, 340])).estimate.cx
+    blank = np.zeros((100, 400), np.uint8)
+    for _ in range(3):
+        est = det.detect(blank).estimate
+        assert est.status == LaneStatus.HELD and est.cx == pytest.approx(cx)
+    assert det.detect(blank).estimate.status == LaneStatus.NO_LINES
+    assert det.detect(_bars([60, 340])).estimate.status == LaneStatus.TWO_LINES  # and recovers
+    never = create("kmeans", {"max_held_frames": 0})
+    never.detect(_bars([60, 340]))
+    assert never.detect(blank).estimate.status == LaneStatus.NO_LINES
+
+
+def test_kmeans_ignores_a_saturated_row_and_wide_blobs() -> None:
+    det = create("kmeans")
+    cx = det.detect(_bars([60, 340])).estimate.cx
+    glare = np.full((100, 400), 255, np.uint8)
+    assert det.detect(glare).estimate.status == LaneStatus.HELD
+    blob = _bars([60, 340])
+    blob[40:60, 150:250] = 255  # 100 px wide run on the search row: not paint
+    est = det.detect(blob).estimate
+    assert est.status == LaneStatus.TWO_LINES and est.cx == pytest.approx(cx, abs=0.01)
+
+
+def test_kmeans_is_deterministic() -> None:
+    mask = F.lane_mask(dataclasses.replace(F.BASE, left="solid", noise_density=0.01))
+    a = create("kmeans", {"warm_start": False}).detect(mask).estimate
+    b = create("kmeans", {"warm_start": False}).detect(mask).estimate
+    assert a.cx == b.cx
+
+
+# --------------------------------------------------------------------------
+# LSRL
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("warp_width_frac", (0.25, 1.0))
+def test_lsrl_reports_input_coordinates_whatever_the_birds_eye_size(warp_width_frac: float) -> None:
+    case = F.case("offset_right")
+    est = run_case("lsrl", case, {"warp_width_frac": warp_width_frac, "warp_height_frac": 0.5})
+    assert 0.0 <= est.cy < F.ROI_HEIGHT
+    assert abs(error_px(est, case.scene)) <= TOLERANCE_PX["lsrl"]
+    # The lines are reported in input pixels too: the right line's lower end near the true line.
+    right = max(est.lines, key=lambda s: s[0] + s[2])
+    y = right[3]
+    truth = float(np.interp(y, np.arange(F.ROI_HEIGHT), F.true_line_px(case.scene, "right")))
+    assert abs(right[2] - truth) <= 6.0
+
+
+def test_lsrl_edge_fallback_is_the_papers_and_biased() -> None:
+    case = F.case("right_only")
+    edge = run_case("lsrl", case, {"fallback": "edge"})
+    width = run_case("lsrl", case, {"fallback": "lane_width"})
+    assert edge.status == width.status == LaneStatus.ONE_LINE
+    # A left line assumed at the bird's-eye edge (0.75 m outside the true one) pulls the centre left.
+    assert error_px(edge, case.scene) < -20.0
+    assert abs(error_px(width, case.scene)) <= TOLERANCE_PX["lsrl"]
+
+
+def test_lsrl_dynamic_midpoint_follows_the_lane() -> None:
+    """After seeing the lane shifted left, a lone right line left of the image centre is still the right line."""
+    # The vehicle drifts right of the lane centre (0 -> 0.7 m): the lane, and the midpoint, move left.
+    seq = [dataclasses.replace(F.BASE, left="solid", lateral_m=lat) for lat in (0.0, 0.35, 0.7)]
+    # Vehicle 1.8 m right of the centre: the right line is 0.3 m left of the camera, the left one off-image.
+    last = dataclasses.replace(F.BASE, left="none", lateral_m=1.8)
+    dynamic = create("lsrl")
+    static = create("lsrl", {"dynamic_midpoint": False})
+    for det in (dynamic, static):
+        for scene in seq:
+            det.detect(F.lane_mask(scene))
+    # Left of the centre column, the static split calls it a left line and puts the lane to its right.
+    assert error_px(static.detect(F.lane_mask(last)).estimate, last) > 100.0
+    assert abs(error_px(dynamic.detect(F.lane_mask(last)).estimate, last)) <= 2 * TOLERANCE_PX["lsrl"]
+    dynamic.reset()
+    assert error_px(dynamic.detect(F.lane_mask(last)).estimate, last) > 100.0  # reset forgot the midpoint
+
+
+# --------------------------------------------------------------------------
+# DBSCAN
+# --------------------------------------------------------------------------
+
+def test_dbscan_paper_centroid_mode_is_biased_on_dashed_lines() -> None:
+    """The paper's mean of centroids vs. the default common-row mean, on the dashed centre line."""
+    case = F.case("straight")
+    paper = run_case("dbscan", case, {"centre_mode": "centroid"})
+    common_row = run_case("dbscan", case)
+    assert paper.status == common_row.status == LaneStatus.TWO_LINES
+    # The dash piece's centroid is low in the image, the edge line's high: their mean is ~20 px off.
+    assert 10.0 < abs(error_px(paper, case.scene)) < 35.0
+    assert abs(error_px(common_row, case.scene)) <= TOLERANCE_PX["dbscan"]
+
+
+def test_dbscan_single_line_steers_away_from_it() -> None:
+    for case_name in ("right_only", "left_only"):
+        case = F.case(case_name)
+        est = run_case("dbscan", case)
+        line = est.lines[0]
+        line_x = 0.5 * (line[0] + line[2])
+        assert (est.cx < line_x) == (case_name == "right_only")
+
+
+def test_dbscan_zero_downsampling_percent_runs() -> None:
+    """percent_downsample = 0 divided by zero in the REU node; here it keeps one point (no cluster)."""
+    est = create("dbscan", {"percent_downsample": 0.0}).detect(F.case("straight_solid").mask).estimate
+    assert est.status == LaneStatus.NO_LINES
+
+
+def test_dbscan_min_cluster_points_rejects_small_clusters() -> None:
+    mask = F.case("straight_solid").mask
+    assert create("dbscan", {"min_cluster_points": 2000}).detect(mask).estimate.status == LaneStatus.NO_LINES
+
+
+# --------------------------------------------------------------------------
+# Shared steps (common.py)
+# --------------------------------------------------------------------------
+
+def test_fit_x_of_y_recovers_lines_including_vertical() -> None:
+    y = np.arange(0, 50, dtype=np.float64)
+    m, b = common.fit_x_of_y(np.stack([0.5 * y + 3.0, y], 1))
+    assert m == pytest.approx(0.5) and b == pytest.approx(3.0)
+    m, b = common.fit_x_of_y(np.stack([np.full_like(y, 7.0), y], 1))  # vertical: y = mx + b has no slope
+    assert m == pytest.approx(0.0, abs=1e-12) and b == pytest.approx(7.0)
+    assert common.fit_x_of_y(np.array([[1.0, 5.0], [9.0, 5.0]])) is None  # horizontal
+    assert common.fit_x_of_y(np.array([[1.0, 5.0]])) is None
+
+
+def test_filter_and_extend_segments() -> None:
+    segs = np.array([[0, 0, 100, 0], [0, 0, 0, 50], [0, 0, 10, 30], [5, 5, 5, 5]], np.float32)
+    kept = common.filter_segments(segs, min_length_px=20.0, min_abs_slope=0.5)
+    np.testing.assert_array_equal(kept, segs[[1, 2]])
+    ext = common.extend_segments(kept, 2.0, 40.0)
+    np.testing.assert_allclose(ext[0], kept[0])  # 50 px long: not a candidate
+    np.testing.assert_allclose(common.segment_lengths(ext[1:]), 2.0 * common.segment_lengths(kept[1:]), rtol=1e-5)
+    np.testing.assert_allclose(0.5 * (ext[1, :2] + ext[1, 2:]), 0.5 * (kept[1, :2] + kept[1, 2:]))
+    np.testing.assert_array_equal(kept, segs[[1, 2]])  # not modified in place
+
+
+def test_sample_segments_and_downsampling() -> None:
+    pts, idx = common.sample_segments(np.array([[0, 0, 0, 10], [5, 0, 5, 4]], np.float32), 2.0)
+    assert len(pts) == 6 + 3 and set(idx.tolist()) == {0, 1}
+    assert pts[:, 1].max() == pytest.approx(10.0)
+    many = np.arange(1000, dtype=np.float32).reshape(-1, 2)
+    assert len(common.downsample_points(many, 10.0, 1000)) == 50
+    assert len(common.downsample_points(many, 100.0, 40)) == 40
+    assert len(common.downsample_points(many, 0.0, 1000)) == 1
+
+
+def test_clusters_nearest_bottom() -> None:
+    pts = np.array([[0, 10], [1, 11], [50, 90], [51, 95], [99, 40], [98, 41], [7, 99]], np.float32)
+    labels = np.array([0, 0, 1, 1, 2, 2, -1])
+    chosen = common.clusters_nearest_bottom(pts, labels, 2, min_points=2)
+    assert [c[:, 1].max() for c in chosen] == [95.0, 41.0]  # noise at y = 99 ignored
+    assert common.clusters_nearest_bottom(pts, labels, 2, min_points=3) == []
+
+
+def test_geometry_helpers() -> None:
+    assert common.lane_offset_px(0, 101, 200, 0.1, 0.3) == pytest.approx(20.0)
+    assert common.lane_offset_px(100, 101, 200, 0.1, 0.3) == pytest.approx(60.0)
+    assert common.lane_offset_px(50, 101, 200, 0.1, 0.3) == pytest.approx(40.0)
+    src = np.array([[10, 0], [90, 0], [120, 50], [-20, 50]], np.float64)
+    dst = np.array([[0, 0], [63, 0], [63, 99], [0, 99]], np.float64)
+    m, inv = common.perspective_matrices(src, dst)
+    np.testing.assert_allclose(common.transform_points(m, src), dst, atol=1e-6)
+    np.testing.assert_allclose(common.transform_points(inv, dst), src, atol=1e-6)
+    with pytest.raises(ValueError):
+        common.perspective_matrices(np.array([[0, 0], [1, 1], [2, 2], [3, 3]]), dst)
+    with pytest.raises(ValueError):
+        common.make_estimate(LaneStatus.ONE_LINE, float("nan"), 1.0, np.zeros((4, 4), np.uint8))
+
+
+# --------------------------------------------------------------------------
+# Through lane_following.synth and the real Preprocessor
+# --------------------------------------------------------------------------
+
+SYNTH_SCENES = {
+    "straight": {},
+    "curve_left": {"curvature_1pm": 0.06},
+    "curve_right": {"curvature_1pm": -0.06},
+    "dashed": {"left_line": "dashed", "dash_phase_m": 1.0},
+    "offset_heading": {"lateral_offset_m": 0.3, "heading_rad": 0.04},
+    "left_missing": {"left_line": "none"},
+    "shadows": {"shadows": 4, "shadow_strength": 0.5},
+    "clutter": {"clutter": 5},
+}
+# Preprocessing adds blur and thresholding of anti-aliased paint (~1 px per border): +2 px over the masks.
+SYNTH_EXTRA_PX = 2.0
+
+
+@pytest.fixture(scope="module")
+def synth_masks():
+    synth = pytest.importorskip("lane_following.synth")
+    preprocess = pytest.importorskip("lane_following.preprocess")
+    pre = preprocess.Preprocessor()
+    out = {}
+    for kind, changes in SYNTH_SCENES.items():
+        frame = synth.render_road(synth.RoadScene(seed=3, **changes))
+        result = pre.process(frame.image)
+        out[kind] = (result.image, result.roi, frame.center_x)
+    return out
+
+
+@pytest.mark.parametrize("name", CLASSICAL)
+@pytest.mark.parametrize("kind", sorted(SYNTH_SCENES))
+def test_synth_frames_through_the_preprocessor(name: str, kind: str, synth_masks) -> None:
+    mask, roi, center_x = synth_masks[kind]
+    est = create(name).detect(mask).estimate
+    assert est.has_center, "%s found no lane on %s" % (name, kind)
+    truth = float(np.interp(est.cy + roi[1], np.arange(len(center_x)), center_x))
+    err = est.cx + roi[0] - truth
+    assert math.isfinite(truth)
+    assert abs(err) <= TOLERANCE_PX[name] + SYNTH_EXTRA_PX, "%s on %s: %.1f px" % (name, kind, err)
+
+
+def test_two_line_centre_modes() -> None:
+    ys = np.arange(0.0, 101.0)
+    solid = np.stack([400.0 - ys, ys], 1)  # x = 400 - y over rows 0..100
+    dash = np.stack([100.0 + ys[80:], ys[80:]], 1)  # x = 100 + y over rows 80..100
+    fits = [common.fit_x_of_y(solid), common.fit_x_of_y(dash)]
+    # The paper: mean of the centroids (350, 50) and (190, 90).
+    assert common.two_line_centre([solid, dash], fits, "centroid") == pytest.approx((270.0, 70.0))
+    # Common row: the mean centroid row 70 moved into rows 80..100 that both reach; lines at 320 and 180.
+    assert common.two_line_centre([solid, dash], fits, "common_row") == pytest.approx((250.0, 80.0))
+    # Disjoint rows: evaluated inside the shorter cluster's rows (only the long fit extrapolates).
+    upper = solid[:50]
+    fits2 = [common.fit_x_of_y(upper), fits[1]]
+    cx, cy = common.two_line_centre([upper, dash], fits2, "common_row")
+    assert cy == pytest.approx(80.0) and cx == pytest.approx(0.5 * (320.0 + 180.0))
