@@ -46,6 +46,7 @@ class Attempt:
         start_s: arc length where the attempt started (m).
         completed: all laps done without departure or stop.
         end_reason: "completed", "departure", "stopped", "timeout".
+        end_detail: where and how it ended (s along the lane, wheel offsets, heading error).
         laps_completed, lap_times_s: laps timed across the start line.
         duration_s: simulated time.
         mean_abs_cte_m, max_abs_cte_m: cross-track error of the rear axle.
@@ -68,6 +69,7 @@ class Attempt:
     departures: int
     top_speed_mps: float
     frame_ms: Tuple[float, ...] = field(repr=False)
+    end_detail: str = ""
     status_counts: Dict[str, int] = field(default_factory=dict)
     signals: Dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
@@ -106,6 +108,7 @@ class TrialResult:
             "frame_ms_p50": _pct(frame_ms, 50), "frame_ms_p99": _pct(frame_ms, 99),
             "status_counts": dict(a.status_counts),
             "attempt_log": [{"seed": r.seed, "start_s": round(r.start_s, 2), "end_reason": r.end_reason,
+                             "end_detail": r.end_detail,
                              "laps_completed": r.laps_completed, "duration_s": round(r.duration_s, 2)}
                             for r in self.attempt_results],
             "comfort": self.comfort,
@@ -283,7 +286,11 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
         signals = {"t": np.asarray(rec_t), "speed": np.asarray(rec_v), "cte": np.asarray(rec_cte),
                    "yaw_rate_true": np.asarray(rec_wz_true), "imu_t": np.asarray(imu_t),
                    "imu_wz": np.asarray(imu_wz), "gps": np.asarray(gps).reshape(-1, 3)}
+    wheels = ", ".join("%s %+.2f" % (n, o) for n, o in zip(("RL", "RR", "FL", "FR"), truth.wheel_offsets))
+    end_detail = "t %.1f s, s %.1f m, cte %+.2f m, heading error %+.1f deg, wheel offsets (m, + left) %s" % (
+        truth.t, truth.s, truth.cte, math.degrees(truth.heading_error), wheels)
     return Attempt(seed=seed, start_s=start_s, completed=end_reason == "completed", end_reason=end_reason,
+                   end_detail=end_detail,
                    laps_completed=int(truth.laps), lap_times_s=tuple(float(x) for x in truth.lap_times),
                    duration_s=float(truth.t), mean_abs_cte_m=abs_cte_sum / max(1, n_cte),
                    max_abs_cte_m=float(truth.max_abs_cte), departures=int(truth.departures),
