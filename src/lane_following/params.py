@@ -95,6 +95,17 @@ class ConfigBase:
 _TYPE_NAMES = {"bool": bool, "int": int, "float": float, "str": str}
 
 
+def require_finite(name: str, value: Any, error: Type[ValueError] = ValueError) -> float:
+    """``float(value)``, or ``error`` naming ``name`` when it is not a finite number (NaN, inf, None, text)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise error("%s must be a number, got %r" % (name, value)) from None
+    if not math.isfinite(v):
+        raise error("%s must be finite, got %r" % (name, value))
+    return v
+
+
 # --------------------------------------------------------------------------
 # Executing a .cfg without ROS
 # --------------------------------------------------------------------------

@@ -26,10 +26,13 @@ imports message modules.
 """
 from __future__ import annotations
 
+
 import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Dict
+
+from lane_following.params import require_finite
 
 # Mirrors of message constants; test/unit/test_msgs_md5.py checks them against the msg/*.msg text.
 STEERING_CMD_ANGLE = 0  # msg/SteeringCmd.msg: uint8 CMD_ANGLE=0
@@ -48,13 +51,7 @@ class ControlInputError(ValueError):
 
 
 def _finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ControlInputError("%s must be a number, got %r" % (name, value)) from None
-    if not math.isfinite(v):
-        raise ControlInputError("%s must be finite, got %r" % (name, value))
-    return v
+    return require_finite(name, value, ControlInputError)
 
 
 def lane_offset_angle(cx: float, cy: float, midx: float, height: float, sensitivity: float) -> float:

@@ -28,6 +28,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Optional, Tuple
 
+from lane_following.params import require_finite
+
 if TYPE_CHECKING:  # pragma: no cover
     from lane_following.sim.world import SimulatorConfig
 
@@ -47,13 +49,7 @@ class VehicleError(ValueError):
 
 
 def _finite(name: str, value: float) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise VehicleError("%s must be a number, got %r" % (name, value)) from None
-    if not math.isfinite(v):
-        raise VehicleError("%s must be finite, got %r" % (name, value))
-    return v
+    return require_finite(name, value, VehicleError)
 
 
 def _clamp(v: float, lo: float, hi: float) -> float:
