@@ -19,7 +19,7 @@ step "lint (ruff)"
 
 step "Python 3.8 compatibility (vermin)"
 # Core, nodes, CLI and cfg files must run on ROS Noetic's Python 3.8.
-"$PY" -m vermin --no-tips --violations --target=3.8- --eval-annotations --backport dataclasses \
+"$REPO/.venv/bin/vermin" --no-tips --violations --target=3.8- --eval-annotations --backport dataclasses \
   --exclude-regex '(^|/)\.(venv|ws)/' src scripts cfg test || failed+=("vermin")
 
 step "rostest (catkin_make run_tests)"

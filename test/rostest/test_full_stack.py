@@ -23,7 +23,8 @@ class TestFullStack(unittest.TestCase):
         d0 = first[0].distance
         # wait until the car has covered 10 m (about 6 s at 2 m/s after the start-up)
         msgs = truth.wait_for(1, timeout=60, pred=lambda m: m.distance - d0 > 10.0)
-        self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % (truth.snapshot()[-1].distance - d0))
+        moved = truth.snapshot()[-1].distance - d0
+        self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % moved)
         last = truth.snapshot()[-1]
         self.assertEqual(last.departures, 0, "no lane departure")
         self.assertLess(max(abs(m.cte) for m in truth.snapshot()), 1.0)

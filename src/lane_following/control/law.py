@@ -26,7 +26,6 @@ imports message modules.
 """
 from __future__ import annotations
 
-
 import dataclasses
 import math
 from dataclasses import dataclass
