@@ -47,7 +47,7 @@ class TestLaneDetectors(unittest.TestCase):
                 self.assertLess(abs(m.offset), 0.5, "%s offset %.2f" % (alg, m.offset))
 
     def test_2_malformed_frame_does_not_kill(self):
-        pub = rospy.Publisher("/kmeans/lane/preprocessed", Image, queue_size=10)
+        pub = rospy.Publisher("/lane/preprocessed", Image, queue_size=10)  # every detector listens here
         self.assertTrue(wait_for_subscribers(pub))
         for _ in range(5):
             pub.publish(Image(height=10, width=10, encoding="mono8", step=10, data=b"\x00" * 7))
