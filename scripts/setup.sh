@@ -45,7 +45,9 @@ CURRENT_STEP="pip: requirements.txt"
 req_hash="$(sha256sum "$REPO/requirements.txt" | cut -d' ' -f1)"
 if [ "$(cat "$STAMP_DIR/requirements.sha256" 2>/dev/null || true)" != "$req_hash" ]; then
   step "$CURRENT_STEP: installing pinned packages (torch==2.13.0 is the CPU build)"
-  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$REPO/requirements.txt"
+  # (pip's notes about this machine's missing local index folders are harmless and filtered out)
+  "$VENV/bin/python" -m pip install -q --disable-pip-version-check -r "$REPO/requirements.txt" 2>&1 \
+    | { grep -v "is ignored: it is neither a file nor a directory" || true; }
   "$VENV/bin/python" -c "import numpy, cv2, sklearn, torch, rosbags, rospy, dynamic_reconfigure"
   echo "$req_hash" > "$STAMP_DIR/requirements.sha256"
 else

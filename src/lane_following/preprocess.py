@@ -266,6 +266,21 @@ class Preprocessor:
         self._cache[key] = entry
         return entry
 
+    def crop_gray(self, image: np.ndarray) -> np.ndarray:
+        """The ROI of ``image`` as ``(h, w) uint8`` grayscale, without blur or threshold.
+
+        The input of detectors that must see texture (``LaneDetector.INPUT == "gray"``, DeepLSD), in the
+        same pixel frame as :meth:`process`'s output when no warp is configured.
+        """
+        image = np.asarray(image)
+        if image.dtype != np.uint8 or image.ndim not in (2, 3):
+            raise PreprocessError("expected a (H, W) or (H, W, 3) uint8 frame, got %s %s" % (image.dtype, image.shape))
+        x0, y0, x1, y1 = roi_bounds(image.shape[0], image.shape[1], self.config)
+        roi = image[y0:y1, x0:x1]
+        if roi.ndim == 3:
+            return cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY)
+        return roi.copy()
+
     def process(self, image: np.ndarray, debug: bool = False) -> PreprocessResult:
         """Run the enabled steps on one frame (never modifies ``image``).
 

@@ -4,8 +4,9 @@ A trial is 5 consecutive laps on one lane of a course (outer at 2.0 m/s, inner a
 as in the paper).  The same core modules the nodes wrap are chained here: simulator camera ->
 :class:`~lane_following.preprocess.Preprocessor` -> detector -> :class:`VehicleControllerCore` -> simulator
 DBW interface.  Each frame's estimate reaches the controller only after the frame's processing time
-(measured on this machine, or a fixed ``latency_ms``), so a slow detector steers late exactly as it would
-on the car; the controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane departure (any
+(measured on this machine, or a fixed ``latency_ms``), and frames that arrive while the detector is still busy
+are dropped (the nodes take the newest frame only), so a slow detector steers late and less often exactly as it
+would on the car; the controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane departure (any
 wheel over a lane boundary), a stop, or the time limit; ``attempts`` retries with a new start point and
 seed, and the number needed is the paper's Table I entry.
 
@@ -226,20 +227,30 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     slow_since: Optional[float] = None
     end_reason = "timeout"
     next_timer = 0.0
+    busy_until = 0.0  # s: the detector is processing a frame until then
+    dropped = 0  # frames that came while the detector was busy
     last_progress = -1.0
     truth = sim.truth
     while sim.t < time_limit:
         t = sim.t
         if sim.frame_due:
             frame = sim.render()
+        else:
+            frame = None
+        if frame is not None and t + 1e-9 >= busy_until:
+            # The node takes the newest frame only (queue_size=1 / the async worker): a frame that comes while
+            # the previous one is still being processed is dropped, as on the car.
             t0 = time.perf_counter()
-            mask = pre.process(frame).image
-            est = det.detect(mask).estimate
+            det_input = pre.crop_gray(frame) if det.INPUT == "gray" else pre.process(frame).image
+            est = det.detect(det_input).estimate
             ms = (time.perf_counter() - t0) * 1000.0
             frame_ms.append(ms)
             status_counts[est.status.name] = status_counts.get(est.status.name, 0) + 1
             lat = (ms if setup.latency_ms is None else setup.latency_ms) / 1000.0
             pending.append((t + lat, t, est))
+            busy_until = t + lat
+        elif frame is not None:
+            dropped += 1
         while pending and pending[0][0] <= t + 1e-9:
             _, stamp, est = pending.pop(0)
             _apply(sim, ctrl.on_lane_center(est, stamp=stamp, now=t))
@@ -294,7 +305,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
                    laps_completed=int(truth.laps), lap_times_s=tuple(float(x) for x in truth.lap_times),
                    duration_s=float(truth.t), mean_abs_cte_m=abs_cte_sum / max(1, n_cte),
                    max_abs_cte_m=float(truth.max_abs_cte), departures=int(truth.departures),
-                   top_speed_mps=float(top_speed), frame_ms=tuple(frame_ms), status_counts=status_counts,
+                   top_speed_mps=float(top_speed), frame_ms=tuple(frame_ms),
+                   status_counts=dict(status_counts, DROPPED=dropped) if dropped else status_counts,
                    signals=signals)
 
 

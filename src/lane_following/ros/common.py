@@ -20,8 +20,9 @@ class ReconfigureBridge:
     The server takes its initial values from the parameter server (YAML under
     ``config/`` loaded by the launch file) and clamps them to the cfg ranges.
     Each request is turned into one instance of every ``config_classes`` entry;
-    an invalid combination (:class:`ConfigError`) is logged once per reason and
-    the previous valid values are returned to the client, so nothing changes.
+    an invalid combination (:class:`ConfigError`), or a ``ValueError`` raised by
+    ``on_change`` while applying it, is logged once per reason and the previous
+    valid values are returned to the client, so nothing changes.
 
     Args:
         cfg_type: the generated ``lane_following.cfg.<Name>Config``.
@@ -42,7 +43,8 @@ class ReconfigureBridge:
     def _callback(self, config: Dict[str, Any], level: int) -> Dict[str, Any]:
         try:
             configs = tuple(cls.from_mapping(config) for cls in self._classes)
-        except ConfigError as exc:
+            self._apply(configs, level)
+        except ValueError as exc:  # ConfigError, or the node could not apply it (e.g. a model file)
             reason = str(exc)
             if reason not in self._reported:
                 self._reported.add(reason)
@@ -57,13 +59,12 @@ class ReconfigureBridge:
                     good.update(c.as_dict())
                 self._last_good = good
             return dict(self._last_good)
-        self._apply(configs, level)
         self._last_good = dict(config)
         return config
 
     def _apply(self, configs: Tuple[ConfigBase, ...], level: int) -> None:
-        self.configs = configs
         self._on_change(configs, level)
+        self.configs = configs
 
 
 def safe_timer(period_s: float, body: Callable[[Any], None], on_error: Callable[[BaseException], None]) -> rospy.Timer:

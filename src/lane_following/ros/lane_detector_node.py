@@ -3,7 +3,8 @@
 Subscribes:
     lane/preprocessed (sensor_msgs/Image, mono8): for detectors with INPUT == "preprocessed"
         (largest_contour, lsrl, kmeans, dbscan).
-    image_raw (sensor_msgs/Image): for detectors with INPUT == "gray" (deeplsd), which must see texture.
+    lane/roi_gray (sensor_msgs/Image, mono8): for detectors with INPUT == "gray" (deeplsd), which must see
+        texture: the preprocessor's ROI in grayscale, same pixel frame as lane/preprocessed.
 Publishes:
     lane/center (lane_following/LaneCenter): header copied from the frame.
     lane/debug (sensor_msgs/Image, bgr8): lines, clusters, fits and target; only while subscribed.
@@ -51,7 +52,9 @@ class LaneDetectorNode:
         self._wake = threading.Event()
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
         self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config)
-        topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "image_raw"
+        topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
+        if hasattr(self.detector, "warmup"):
+            self.detector.warmup()  # load the model and run it once before the first real frame
         if self.is_async:
             self._worker = threading.Thread(target=self._work, name="detector_worker", daemon=True)
             self._worker.start()
@@ -63,6 +66,7 @@ class LaneDetectorNode:
     def _on_config(self, configs: Any, level: int) -> None:
         (config,) = configs
         with self._lock:
+            # A ValueError (e.g. a weights file that does not load) makes the bridge keep the old values.
             self.detector.configure(config)
 
     def _on_image(self, msg: Image) -> None:

@@ -5,6 +5,8 @@ Subscribes:
 Publishes:
     lane/preprocessed (sensor_msgs/Image, mono8): header (stamp, frame_id) copied from the input.
     lane/preprocessed/debug (sensor_msgs/Image, bgr8): ROI and mask over the input; only while subscribed.
+    lane/roi_gray (sensor_msgs/Image, mono8): the ROI in grayscale without blur/threshold, for detectors that
+        must see texture (DeepLSD); only while subscribed.
 Parameters (cfg/Preprocessor.cfg, dynamic_reconfigure; initial values from config/preprocessor.yaml):
     crop_*_frac, blur_*, grayscale_enable, threshold_*, mask_*, warp_*, canny_*, debug_overlay.
     An invalid combination is rejected with the reason logged once; the previous config stays.
@@ -27,6 +29,7 @@ class PreprocessorNode:
         self.preprocessor: Any = None
         self.pub = rospy.Publisher("lane/preprocessed", Image, queue_size=1)
         self.pub_debug = rospy.Publisher("lane/preprocessed/debug", Image, queue_size=1)
+        self.pub_gray = rospy.Publisher("lane/roi_gray", Image, queue_size=1)
         self.bridge = ReconfigureBridge(PreprocessorCfgType, [PreprocessConfig], self._on_config)
         self.dropped = 0
         self.sub = rospy.Subscriber("image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
@@ -48,6 +51,8 @@ class PreprocessorNode:
             rospy.logwarn_throttle(2.0, "preprocessor: dropped frame (%d so far): %s" % (self.dropped, exc))
             return
         self.pub.publish(image_msg(result.image, "mono8", msg.header))
+        if has_subscribers(self.pub_gray):
+            self.pub_gray.publish(image_msg(preprocessor.crop_gray(frame), "mono8", msg.header))
         if result.debug is not None:
             self.pub_debug.publish(image_msg(result.debug, "bgr8", msg.header))
 

@@ -1,0 +1,425 @@
+"""DeepLSD detector (paper section VI-5): field -> segment extraction, checkpoints, bundled model, training."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import pickle
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from lane_following import synth
+from lane_following.detectors import DETECTORS, LaneStatus
+from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, load_model,
+                                              segments_from_fields)
+from lane_following.detectors.deeplsd_net import (OFFICIAL_ARCH, CheckpointError, DeepLSDNet, NetArch,
+                                                  expected_keys, infer_arch, load_checkpoint, save_checkpoint)
+from lane_following.detectors.deeplsd_train import (TrainConfig, line_fields, points_to_segments_distance,
+                                                    segment_precision_recall, synth_line_polylines, train,
+                                                    training_sample)
+from lane_following.params import ConfigError
+
+TINY = NetArch((4, 4, 8, 8), 4)
+ROI_TOP = 216  # the preprocessor's default crop (rows 45%..100% of 480)
+
+
+def _seg_dist_to_line(seg, a, b) -> np.ndarray:
+    """Distances of a segment's two end points to the infinite line through a, b."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    u = (b - a) / np.linalg.norm(b - a)
+    pts = np.asarray(seg, float).reshape(2, 2) - a
+    return np.abs(pts[:, 0] * u[1] - pts[:, 1] * u[0])
+
+
+def _endpoints_match(seg, a, b, tol) -> bool:
+    p, q = np.asarray(seg[:2], float), np.asarray(seg[2:], float)
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    direct = max(np.linalg.norm(p - a), np.linalg.norm(q - b))
+    swapped = max(np.linalg.norm(p - b), np.linalg.norm(q - a))
+    return min(direct, swapped) <= tol
+
+
+# --------------------------------------------------------------------------
+# Fields -> segments
+# --------------------------------------------------------------------------
+
+LINE_A = ((20.0, 110.0), (70.0, 10.0))
+LINE_B = ((140.0, 115.0), (100.0, 20.0))
+
+
+@pytest.fixture(scope="module")
+def two_line_fields():
+    pls = [np.array(LINE_A), np.array(LINE_B)]
+    return line_fields(pls, (120, 160), 5.0)
+
+
+def test_line_fields_are_exact_distances() -> None:
+    df, ang = line_fields([np.array([[10.0, 20.0], [50.0, 20.0]])], (40, 60), 5.0)
+    assert df[20, 30] == pytest.approx(0.0)
+    assert df[23, 30] == pytest.approx(3.0)
+    assert df[20, 53] == pytest.approx(3.0)  # beyond the end: distance to the end point
+    assert df[30, 30] == pytest.approx(5.0)  # saturated
+    assert ang[22, 30] == pytest.approx(0.0)
+    _, ang_v = line_fields([np.array([[30.0, 5.0], [30.0, 35.0]])], (40, 60), 5.0)
+    assert ang_v[20, 31] == pytest.approx(math.pi / 2)
+
+
+def test_two_known_lines_recovered_with_endpoints(two_line_fields) -> None:
+    df, ang = two_line_fields
+    segs = segments_from_fields(df, ang, df_threshold_px=3.0)
+    assert segs.shape == (2, 4)
+    for a, b in (LINE_A, LINE_B):
+        assert sum(_endpoints_match(s, a, b, 3.0) for s in segs) == 1, (a, b, segs)
+        best = min(segs, key=lambda s: _seg_dist_to_line(s, a, b).max())
+        assert _seg_dist_to_line(best, a, b).max() < 0.75  # moved onto the crest, sub-pixel
+
+
+def test_cut_rows_split_a_curve_into_short_straight_pieces() -> None:
+    t = np.linspace(0.0, 1.0, 200)
+    curve = np.stack([30.0 + 100.0 * t ** 2, 115.0 - 100.0 * t], axis=1)
+    df, ang = line_fields([curve], (120, 160), 5.0)
+    cuts = list(range(20, 120, 20))
+    segs = segments_from_fields(df, ang, cut_rows=cuts)
+    assert len(segs) >= 4
+    curve_segs = np.concatenate([curve[:-1], curve[1:]], axis=1)
+    for s in segs:
+        # every piece lies on the curve ...
+        pts = np.linspace(s[:2], s[2:], 10)
+        assert points_to_segments_distance(pts, curve_segs).max() < 1.5, s
+    # ... and together they cover most of it
+    covered = points_to_segments_distance(curve[::5], segs) < 2.0
+    assert covered.mean() > 0.85
+
+
+def test_blank_or_far_fields_give_no_segments() -> None:
+    df = np.full((60, 80), 5.0, np.float32)
+    assert segments_from_fields(df, np.zeros_like(df)).shape == (0, 4)
+
+
+def test_angle_field_that_disagrees_rejects_the_segments(two_line_fields) -> None:
+    df, ang = two_line_fields
+    wrong = np.mod(ang + math.pi / 2, math.pi)  # perpendicular to every line
+    assert segments_from_fields(df, wrong).shape == (0, 4)
+    assert len(segments_from_fields(df, ang)) == 2
+
+
+@pytest.mark.parametrize("bad", ["nan", "shape", "ndim"])
+def test_invalid_fields_raise(bad, two_line_fields) -> None:
+    df, ang = two_line_fields
+    df = df.copy()
+    if bad == "nan":
+        df[3, 3] = np.nan
+    elif bad == "shape":
+        ang = ang[:, :-1]
+    else:
+        df = df[None]
+    with pytest.raises(ValueError):
+        segments_from_fields(df, ang)
+
+
+# --------------------------------------------------------------------------
+# Checkpoints
+# --------------------------------------------------------------------------
+
+def test_official_module_names_are_reproduced() -> None:
+    keys = expected_keys(OFFICIAL_ARCH)
+    for k in ("backbone.block1.0.weight", "backbone.block1.2.running_var", "backbone.block4.5.num_batches_tracked",
+              "backbone.deblock4.3.weight", "backbone.deblock1.5.bias", "df_head.0.weight", "df_head.6.weight",
+              "angle_head.2.running_mean", "angle_head.6.bias"):
+        assert k in keys, k
+    state = DeepLSDNet(OFFICIAL_ARCH).state_dict()
+    assert tuple(state["backbone.block1.0.weight"].shape) == (64, 1, 3, 3)
+    assert tuple(state["backbone.deblock3.0.weight"].shape) == (256, 512, 3, 3)  # upsampled + skip concat
+    assert tuple(state["df_head.6.weight"].shape) == (1, 64, 1, 1)
+    assert infer_arch(state) == OFFICIAL_ARCH
+
+
+def test_round_trip_official_format(tmp_path) -> None:
+    torch.manual_seed(3)
+    net = DeepLSDNet(TINY).eval()
+    with torch.no_grad():
+        for m in net.modules():  # non-trivial batch-norm statistics, so a lost buffer would show
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-0.5, 0.5)
+                m.running_var.uniform_(0.5, 2.0)
+    path = tmp_path / "deeplsd_like.tar"
+    # The authors' layout: a dict whose "model" is the state_dict, next to entries we ignore.
+    torch.save({"model": net.state_dict(), "epoch": 7, "conf": {"line_neighborhood": 5}}, str(path))
+    loaded, meta = load_checkpoint(str(path))
+    assert meta == {}
+    assert loaded.arch == TINY
+    x = torch.rand(1, 1, 24, 32)
+    with torch.no_grad():
+        for a, b in zip(net(x), loaded(x)):
+            assert torch.equal(a, b)
+
+
+def test_save_checkpoint_round_trip_keeps_meta(tmp_path) -> None:
+    net = DeepLSDNet(TINY).eval()
+    path = tmp_path / "ours.pt"
+    save_checkpoint(str(path), net, {"seed": 5, "recipe": "x"})
+    loaded, meta = load_checkpoint(str(path))
+    assert meta == {"seed": 5, "recipe": "x"}
+    for k, v in net.state_dict().items():
+        assert torch.equal(v, loaded.state_dict()[k]), k
+
+
+def test_malformed_state_dict_names_missing_and_unexpected_keys(tmp_path) -> None:
+    state = DeepLSDNet(TINY).state_dict()
+    del state["angle_head.6.weight"]
+    state["extra_head.0.weight"] = torch.zeros(1)
+    path = tmp_path / "bad.tar"
+    torch.save({"model": state}, str(path))
+    with pytest.raises(CheckpointError) as err:
+        load_checkpoint(str(path))
+    assert "missing keys: angle_head.6.weight" in str(err.value)
+    assert "unexpected keys: extra_head.0.weight" in str(err.value)
+
+
+def test_wrong_shapes_and_non_finite_weights_rejected(tmp_path) -> None:
+    state = DeepLSDNet(TINY).state_dict()
+    state["df_head.6.weight"] = torch.zeros(1, 4, 3, 3)
+    torch.save({"model": state}, str(tmp_path / "shape.tar"))
+    with pytest.raises(CheckpointError, match="df_head.6.weight has shape"):
+        load_checkpoint(str(tmp_path / "shape.tar"))
+    state = DeepLSDNet(TINY).state_dict()
+    state["df_head.6.bias"] = torch.tensor([float("nan")])
+    torch.save({"model": state}, str(tmp_path / "nan.tar"))
+    with pytest.raises(CheckpointError, match="NaN"):
+        load_checkpoint(str(tmp_path / "nan.tar"))
+
+
+class _Exploit:
+    """A pickle that would create a file when unpickled (stands in for arbitrary code)."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self):
+        return (Path.touch, (self.marker,))
+
+
+def test_pickle_with_code_is_refused(tmp_path) -> None:
+    marker = tmp_path / "pwned"
+    path = tmp_path / "evil.tar"
+    with open(path, "wb") as f:
+        torch.save({"model": DeepLSDNet(TINY).state_dict(), "payload": _Exploit(marker)}, f,
+                   pickle_module=pickle)
+    with pytest.raises(CheckpointError, match="refused or unreadable"):
+        load_checkpoint(str(path))
+    assert not marker.exists()
+
+
+def test_missing_corrupt_and_non_dict_files(tmp_path) -> None:
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(str(tmp_path / "nope.pt"))
+    (tmp_path / "junk.pt").write_bytes(b"\x00not a torch file" * 10)
+    with pytest.raises(CheckpointError):
+        load_checkpoint(str(tmp_path / "junk.pt"))
+    torch.save([1, 2, 3], str(tmp_path / "list.pt"))
+    with pytest.raises(CheckpointError, match="expected a dict"):
+        load_checkpoint(str(tmp_path / "list.pt"))
+    torch.save({"optimizer": {}}, str(tmp_path / "nomodel.pt"))
+    with pytest.raises(CheckpointError, match="no 'model' entry"):
+        load_checkpoint(str(tmp_path / "nomodel.pt"))
+
+
+def test_detector_reports_bad_weights_path() -> None:
+    det = DeepLsdDetector(DeepLsdConfig(weights="/nonexistent/deeplsd_md.tar"))
+    with pytest.raises(CheckpointError, match="not found"):
+        det.detect(np.zeros((40, 60), np.uint8))
+
+
+def test_reconfigure_to_bad_weights_keeps_the_old_config(tmp_path) -> None:
+    good = tmp_path / "tiny.pt"
+    save_checkpoint(str(good), DeepLSDNet(TINY).eval())
+    det = DeepLsdDetector(DeepLsdConfig(weights=str(good)))
+    assert det.net.arch == TINY
+    with pytest.raises(CheckpointError):
+        det.configure(DeepLsdConfig(weights=str(tmp_path / "missing.tar")))
+    assert det.config.weights == str(good) and det.net.arch == TINY
+    det.configure(DeepLsdConfig(weights=str(good), eps_px=30.0))
+    assert det.config.eps_px == 30.0
+
+
+# --------------------------------------------------------------------------
+# The bundled model and the detector
+# --------------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def detector() -> DeepLsdDetector:
+    assert BUNDLED_WEIGHTS.is_file(), "the bundled model %s is missing" % BUNDLED_WEIGHTS
+    torch.set_num_threads(1)
+    return DeepLsdDetector()
+
+
+@pytest.fixture(scope="module")
+def straight_frame():
+    fr = synth.render_road(synth.RoadScene(seed=1))
+    gray = cv2.cvtColor(fr.image[ROI_TOP:], cv2.COLOR_BGR2GRAY)
+    return fr, gray
+
+
+def test_bundled_model_is_small_and_records_its_recipe() -> None:
+    assert BUNDLED_WEIGHTS.stat().st_size < 3 * 1024 * 1024
+    net, meta = load_model("")
+    assert meta.get("data_recipe") and "train_config" in meta and "command" in meta
+    assert meta["train_config"]["seed"] == 0
+    assert load_model("")[0] is net  # cached: loaded once
+
+
+def test_registered_with_gray_input() -> None:
+    assert DETECTORS["deeplsd"] is DeepLsdDetector
+    assert DeepLsdDetector.INPUT == "gray"
+
+
+def test_deterministic_and_centred_on_a_straight_lane(detector, straight_frame) -> None:
+    fr, gray = straight_frame
+    before = gray.copy()
+    a = detector.detect(gray).estimate
+    b = detector.detect(gray).estimate
+    assert np.array_equal(gray, before)  # input not modified
+    assert dataclasses.replace(a, processing_ms=0.0) == dataclasses.replace(b, processing_ms=0.0)
+    assert a.status == LaneStatus.TWO_LINES
+    truth = fr.center_x[int(round(a.cy)) + ROI_TOP]
+    assert abs(a.cx - truth) < 8.0, (a.cx, truth)
+    assert len(a.lines) == 2
+
+
+def test_segments_match_ground_truth_on_a_rendered_frame(detector, straight_frame) -> None:
+    fr, gray = straight_frame
+    segs = detector.segments(detector.predict_fields(gray))
+    gt = synth_line_polylines(fr.left_x, fr.left_painted, ROI_TOP) + \
+        synth_line_polylines(fr.right_x, fr.right_painted, ROI_TOP)
+    prec, rec, _, _ = segment_precision_recall(segs, gt, tol_px=16.0)
+    assert prec > 0.8 and rec > 0.8, (prec, rec)
+
+
+def test_curve_left_and_right_are_mirror_images(detector) -> None:
+    fr = synth.render_road(synth.RoadScene(curvature_1pm=0.06, seed=2))
+    gray = cv2.cvtColor(fr.image[ROI_TOP:], cv2.COLOR_BGR2GRAY)
+    a = detector.detect(gray).estimate
+    m = detector.detect(np.ascontiguousarray(gray[:, ::-1])).estimate
+    assert a.status == m.status == LaneStatus.TWO_LINES
+    assert abs((gray.shape[1] - 1 - m.cx) - a.cx) < 3.0
+    # cy is the mean row of the cluster points: it moves with how far up each line is detected.
+    assert abs(m.cy - a.cy) < 12.0
+    truth = fr.center_x[int(round(a.cy)) + ROI_TOP]
+    assert abs(a.cx - truth) < 15.0, (a.cx, truth)
+
+
+def test_flip_average_makes_the_fields_mirror_symmetric(straight_frame) -> None:
+    _, gray = straight_frame
+    det = DeepLsdDetector(DeepLsdConfig(flip_average=True))
+    a = det.predict_fields(gray)
+    m = det.predict_fields(np.ascontiguousarray(gray[:, ::-1]))
+    np.testing.assert_allclose(m.df, a.df[:, ::-1], atol=1e-5)
+    diff = np.abs(np.mod(m.line_level - (math.pi - a.line_level[:, ::-1]) + math.pi / 2, math.pi) - math.pi / 2)
+    assert float(np.max(diff[a.df < 3.0])) < 1e-3
+
+
+@pytest.mark.parametrize("value", [0, 128, 255])
+def test_blank_frame_has_no_lines(detector, value) -> None:
+    est = detector.detect(np.full((264, 640), value, np.uint8)).estimate
+    assert est.status == LaneStatus.NO_LINES
+    assert not est.has_center
+
+
+def test_bgr_input_and_debug_image(detector, straight_frame) -> None:
+    fr, _ = straight_frame
+    out = detector.detect(np.ascontiguousarray(fr.image[ROI_TOP:]), debug=True)
+    assert out.estimate.status == LaneStatus.TWO_LINES
+    assert out.debug is not None and out.debug.ndim == 3 and out.debug.dtype == np.uint8
+    assert out.debug.shape[0] == 264
+
+
+def test_bad_input_raises(detector) -> None:
+    with pytest.raises(ValueError):
+        detector.detect(np.zeros((40, 60), np.float32))
+    with pytest.raises(ValueError):
+        detector.detect(np.zeros((40,), np.uint8))
+
+
+def test_mask_keeps_only_segments_inside_the_polygon(straight_frame) -> None:
+    fr, gray = straight_frame
+    left_half = DeepLsdDetector(DeepLsdConfig(mask_enable=True, mask_polygon="0,0;0.5,0;0.5,1;0,1"))
+    est = left_half.detect(gray).estimate
+    assert est.status == LaneStatus.ONE_LINE  # only the left line survives
+    truth = fr.center_x[int(round(est.cy)) + ROI_TOP]
+    assert abs(est.cx - truth) < 60.0  # the static offset, not exact
+    with pytest.raises(ConfigError):
+        DeepLsdConfig(mask_enable=True, mask_polygon="0,0;1,1")
+    with pytest.raises(ConfigError):
+        DeepLsdConfig(centre_mode="median")
+
+
+def test_every_cfg_bound_runs() -> None:
+    fr = synth.render_road(synth.RoadScene(width=160, height=120, focal_px=110.0, seed=4))
+    gray = cv2.cvtColor(fr.image[54:], cv2.COLOR_BGR2GRAY)
+    base = DeepLsdConfig()
+    checked = 0
+    for f in dataclasses.fields(DeepLsdConfig):
+        lo, hi = f.metadata.get("min"), f.metadata.get("max")
+        if lo is None:
+            continue
+        for v in (lo, hi):
+            if f.name == "num_threads" and v > 1:
+                v = 1  # a process-wide setting: more threads would slow every later test on a shared machine
+            out = DeepLsdDetector(base.replace(**{f.name: v})).detect(gray).estimate
+            assert out.status in LaneStatus
+            checked += 1
+    for mode in ("centroid", "common_row"):
+        assert DeepLsdDetector(base.replace(centre_mode=mode, flip_average=False)).detect(gray).estimate
+    assert checked >= 30
+
+
+# --------------------------------------------------------------------------
+# Training and evaluation helpers
+# --------------------------------------------------------------------------
+
+def test_training_sample_fields_agree_with_the_frame() -> None:
+    rng = np.random.default_rng(11)
+    frame, df, ang = training_sample(rng, 80, 60)
+    assert frame.shape == df.shape == ang.shape == (60, 80) and frame.dtype == np.uint8
+    assert df.min() >= 0.0 and df.max() <= 5.0
+    assert np.all((ang >= 0) & (ang < math.pi))
+
+
+def test_training_is_deterministic_and_learns_something() -> None:
+    cfg = TrainConfig(steps=3, batch=2, width=48, height=32, crop_width=32, crop_height=32, seed=7,
+                      sizes=(4, 4, 8, 8), head_channels=4)
+    net_a, meta_a = train(cfg)
+    net_b, _ = train(cfg)
+    for k, v in net_a.state_dict().items():
+        assert torch.equal(v, net_b.state_dict()[k]), k
+    assert meta_a["train_config"]["seed"] == 7 and math.isfinite(meta_a["final_losses"]["loss"])
+    with pytest.raises(ValueError):
+        TrainConfig(crop_width=500)
+
+
+def test_precision_recall_of_perfect_and_shifted_detections() -> None:
+    gt = [np.array([[10.0, 0.0], [10.0, 50.0]])]
+    perfect = np.array([[10.0, 0.0, 10.0, 50.0]])
+    assert segment_precision_recall(perfect, gt, 1.0)[:2] == (1.0, 1.0)
+    shifted = perfect + np.array([5.0, 0.0, 5.0, 0.0])
+    assert segment_precision_recall(shifted, gt, 1.0)[:2] == (0.0, 0.0)
+    half = np.array([[10.0, 0.0, 10.0, 25.0]])
+    p, r, _, _ = segment_precision_recall(half, gt, 1.0)
+    assert p == 1.0 and 0.4 < r < 0.6
+    assert math.isnan(segment_precision_recall(np.zeros((0, 4)), gt, 1.0)[0])
+
+
+def test_cli_train_and_bench(tmp_path, capsys) -> None:
+    from lane_following.cli.main import main
+
+    out = tmp_path / "m.pt"
+    assert main(["train-deeplsd", "--steps", "2", "--batch", "1", "--width", "32", "--height", "24",
+                 "--crop-width", "0", "--crop-height", "0", "--out", str(out)]) == 0
+    net, meta = load_checkpoint(str(out))
+    assert meta["command"].startswith("lanefollow train-deeplsd --steps 2")
+    assert main(["bench-deeplsd", "--frames", "1"]) == 0
+    text = capsys.readouterr().out
+    assert "p50_ms" in text and "640x480 full frame" in text and "ROI rows 216-480" in text
