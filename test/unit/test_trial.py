@@ -106,3 +106,15 @@ def test_every_algorithm_has_a_preset_with_valid_values() -> None:
         unknown = set(p.get("lane_detector", {})) - set(cls.Config.field_names())
         assert not unknown, (name, unknown)
         cls.Config.from_mapping(p.get("lane_detector", {}))
+
+
+def test_a_lap_on_the_real_lot_h_photo(shared_data) -> None:
+    """The real course (drone photo from ../shared/data, our extracted centrelines) in closed loop."""
+    from lane_following.sim.world import make_course
+
+    course = make_course("lot_h_real")
+    assert abs(course.lanes["outer"].length_m - 99.4) < 3.0 and abs(course.lanes["inner"].length_m - 79.6) < 3.0
+    setup = TrialSetup(algorithm="kmeans", lane="outer", laps=1, attempts=1, latency_ms=5.0, course="lot_h_real",
+                       record_signals=False)
+    d = run_trial(setup, preset=load_preset("kmeans"), course=course).to_dict()
+    assert d["completed"] and d["laps_completed"] == 1 and d["departures"] == 0

@@ -29,7 +29,7 @@ from lane_following.sim.sensors import GeoReference, GpsFix, GpsModel, GroundTru
 from lane_following.sim.vehicle import SteeringReport, UlcReport, Vehicle, VehicleError, VehicleState
 
 LANES = ("outer", "inner")
-BUILTIN_COURSES = ("lot_h_replica",)
+BUILTIN_COURSES = ("lot_h_replica", "lot_h_real")
 QUEUE_MAX = 10000  # samples kept per sensor queue when nobody drains it (bounded memory)
 _EPS_T = 1e-9  # s: tolerance when comparing simulation times with sample instants
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -121,7 +121,25 @@ def make_course(spec: str, seed: int = 0) -> Any:
         raise SimulatorError("empty course spec")
     if spec == "lot_h_replica":
         return course_mod.lot_h_replica(seed=seed)
+    if spec == "lot_h_real":
+        return _lot_h_real(course_mod)
     return course_mod.load_course(spec)
+
+
+def _lot_h_real(course_mod: Any) -> Any:
+    """The real Lot H drone photo (not shipped: ``$LANE_FOLLOWING_LOT_H_MAP`` or ``../shared/data/lot_h/lotH.yaml``
+    beside the package) with the centrelines we extracted from it (``config/courses/lot_h_real.yaml``)."""
+    import os
+
+    from lane_following.resources import package_root
+
+    root = package_root()
+    map_yaml = os.environ.get("LANE_FOLLOWING_LOT_H_MAP") or os.path.join(
+        os.path.dirname(root), "shared", "data", "lot_h", "lotH.yaml")
+    if not os.path.isfile(map_yaml):
+        raise SimulatorError("course lot_h_real needs the Lot H photo's map yaml (not shipped); set "
+                             "LANE_FOLLOWING_LOT_H_MAP (looked at %s)" % map_yaml)
+    return course_mod.load_course(map_yaml, centerline=os.path.join(root, "config", "courses", "lot_h_real.yaml"))
 
 
 class Simulator:
