@@ -6,7 +6,6 @@ centrelines are known in closed form.  Real: the Lot H photo in ../shared/data (
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 from pathlib import Path
@@ -309,13 +308,12 @@ def _write_synthetic_inputs(tmp_path: Path) -> Dict[str, Path]:
 
 
 def test_cli_body_writes_files_and_prints_comparison(tmp_path, capsys):
+    from lane_following.cli.main import main
+
     paths = _write_synthetic_inputs(tmp_path)
-    parser = argparse.ArgumentParser()
-    ex.add_extract_arguments(parser)
-    args = parser.parse_args([str(paths["map"]), "--out", str(tmp_path / "o.yaml"), "--csv", str(tmp_path / "o.csv"),
-                              "--compare-waypoints", str(paths["wp"]), "--debug-png", str(tmp_path / "d.png"),
-                              "--name", "syn"])
-    assert ex.run_extract(args) == 0
+    argv = ["course", "extract", str(paths["map"]), "--out", str(tmp_path / "o.yaml"), "--csv", str(tmp_path / "o.csv"),
+            "--compare-waypoints", str(paths["wp"]), "--debug-png", str(tmp_path / "d.png"), "--name", "syn"]
+    assert main(argv) == 0
     printed = capsys.readouterr().out
     assert "waypoints_sim" in printed and "extracted -> sim: mean" in printed
     data = yaml.safe_load((tmp_path / "o.yaml").read_text())

@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
+import os
 import time
 from typing import Any, Dict, List, Optional
 
@@ -63,28 +63,69 @@ def _usage(parser: argparse.ArgumentParser) -> int:
     return 2
 
 
+EXTRACT_HELP = "derive lane centrelines from a top-down photo of the course"
+EXTRACT_DESCRIPTION = (
+    "Extract the white paint of a Gazelle-Sim map photo, trace it, pair the outer edge / dashed centre / "
+    "inner edge lines into the two lanes and write each lane's centreline (closed, in driving order: outer "
+    "counter-clockwise, inner clockwise; metres in the map frame) in our course YAML format. Optionally "
+    "compare with the reference waypoints and write a debug overlay (lane_following.sim.extract).")
+
+
 def _register_extract(sub) -> None:
-    e = sub.add_parser(
-        "extract", help="lane centrelines from a Gazelle-Sim map image (writes our centreline YAML)",
-        description="Extract lane centrelines from a top-down map image in Gazelle-Sim format "
-                    "(lane_following.sim.extract).")
-    try:
-        from lane_following.sim import extract  # imported only when the CLI is built, and failure tolerated
-        add_arguments = extract.add_extract_arguments
-        run_extract = extract.run_extract
-    except Exception as exc:  # noqa: BLE001 - a broken or missing module must not break the other commands
-        reason = "%s: %s" % (type(exc).__name__, exc)
-        e.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
-        e.set_defaults(func=lambda args: _extract_missing(reason))
-        return
-    add_arguments(e)
-    e.set_defaults(func=run_extract)
+    from lane_following.sim.extract import ExtractConfig
+
+    parser = sub.add_parser("extract", help=EXTRACT_HELP, description=EXTRACT_DESCRIPTION)
+    parser.add_argument("map_yaml", metavar="MAP_YAML", help="Gazelle-Sim map YAML naming the top-down photo")
+    parser.add_argument("--out", metavar="FILE.yaml", help="write the centrelines in our course format")
+    parser.add_argument("--csv", metavar="FILE.csv", help="write lane,direction,s_m,x_m,y_m rows")
+    parser.add_argument("--compare-waypoints", metavar="DIR",
+                        help="folder with waypoints_sim/ and/or waypoints_gps/ (eastbound = outer, "
+                             "northbound = inner) to compare against")
+    parser.add_argument("--debug-png", metavar="FILE", help="write an overlay of the extraction on the photo")
+    parser.add_argument("--name", default=None, help="course name in the written YAML (default: the map stem)")
+    parser.add_argument("--work-ppm", type=float, default=ExtractConfig.work_ppm,
+                        help="working resolution, px/m (default %(default)s)")
+    parser.add_argument("--spacing", type=float, default=ExtractConfig.spacing_m,
+                        help="output point spacing, m (default %(default)s)")
+    parser.set_defaults(func=_run_extract)
 
 
-def _extract_missing(reason: str) -> int:
-    print("lanefollow course extract: unavailable, lane_following.sim.extract could not be imported (%s)" % reason,
-          file=sys.stderr)
-    return 2
+def _run_extract(args: argparse.Namespace) -> int:
+    """Extract, print a summary (and the comparison), write the requested files."""
+    import cv2
+
+    from lane_following.sim import extract as ex_mod
+
+    config = ex_mod.ExtractConfig(work_ppm=float(args.work_ppm), spacing_m=float(args.spacing))
+    t0 = time.perf_counter()
+    info = ex_mod.read_map_yaml(args.map_yaml)
+    image = ex_mod.read_image(info.image_path)
+    ex = ex_mod.extract_from_image(image, info, config)
+    elapsed = time.perf_counter() - t0
+    print("%s: %dx%d px at %.1f px/m, worked at %.1f px/m; %d strokes, %d loops; %.1f s" % (
+        os.path.basename(info.image_path), ex.image_size[0], ex.image_size[1], info.pixels_per_meter,
+        info.pixels_per_meter * ex.work_scale, len(ex.strokes), len(ex.loops), elapsed))
+    for lane in ex.lanes.values():
+        print("  %-5s lane (%-3s): %6.2f m, %d points, width %.2f m, starts at (%.2f, %.2f) m" % (
+            lane.name, lane.direction, lane.length_m, len(lane.points), lane.width_m,
+            lane.points[0, 0], lane.points[0, 1]))
+    cmp = None
+    if args.compare_waypoints:
+        cmp = ex_mod.compare_waypoints(ex, args.compare_waypoints)
+        print()
+        print(ex_mod.format_comparison(cmp))
+    name = args.name or os.path.splitext(os.path.basename(args.map_yaml))[0]
+    if args.out:
+        ex_mod.write_course_yaml(args.out, ex, name)
+        print("wrote %s" % args.out)
+    if args.csv:
+        ex_mod.write_csv(args.csv, ex)
+        print("wrote %s" % args.csv)
+    if args.debug_png:
+        if not cv2.imwrite(args.debug_png, ex_mod.draw_debug(image, ex, cmp)):
+            raise ex_mod.MapFileError("cannot write %s" % args.debug_png)
+        print("wrote %s" % args.debug_png)
+    return 0
 
 
 def _load(course_path: Optional[str], centerline: Optional[str], seed: int = 0) -> Any:

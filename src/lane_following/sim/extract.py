@@ -23,17 +23,15 @@ derives them from the paint itself, so the shipped ``config/courses/lot_h_real.y
    the horizontal line through the course centre on its -x side.
 
 Coordinates: the map frame of Gazelle-Sim maps (``x = (u - x_center_img) / ppm``,
-``y = (y_center_img - v) / ppm``, metres, y up).  ROS-free; the only I/O is in the file helpers and in
-:func:`run_extract` (the CLI body, which prints).
+``y = (y_center_img - v) / ppm``, metres, y up).  ROS-free; the only I/O is in the file helpers (the CLI,
+``lanefollow course extract``, is in ``lane_following.cli.cmd_course``).
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
 import os
-import time
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import cv2
@@ -1407,65 +1405,3 @@ def draw_debug(image: np.ndarray, ex: Extraction, comparison: Optional[WaypointC
     for i, (text, colour) in enumerate(legend):
         cv2.putText(out, text, (12, 28 + 24 * i), cv2.FONT_HERSHEY_SIMPLEX, 0.65, colour, 2, cv2.LINE_AA)
     return out
-
-
-# --------------------------------------------------------------------------
-# CLI body (wired as `lanefollow course extract` by cli/cmd_course.py)
-# --------------------------------------------------------------------------
-
-EXTRACT_HELP = "derive lane centrelines from a top-down photo of the course"
-EXTRACT_DESCRIPTION = (
-    "Extract the white paint of a Gazelle-Sim map photo, trace it, pair the outer edge / dashed centre / "
-    "inner edge lines into the two lanes and write each lane's centreline (closed, in driving order: outer "
-    "counter-clockwise, inner clockwise; metres in the map frame) in our course YAML format. Optionally "
-    "compare with the reference waypoints and write a debug overlay.")
-
-
-def add_extract_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``lanefollow course extract``."""
-    parser.add_argument("map_yaml", metavar="MAP_YAML", help="Gazelle-Sim map YAML naming the top-down photo")
-    parser.add_argument("--out", metavar="FILE.yaml", help="write the centrelines in our course format")
-    parser.add_argument("--csv", metavar="FILE.csv", help="write lane,direction,s_m,x_m,y_m rows")
-    parser.add_argument("--compare-waypoints", metavar="DIR",
-                        help="folder with waypoints_sim/ and/or waypoints_gps/ (eastbound = outer, "
-                             "northbound = inner) to compare against")
-    parser.add_argument("--debug-png", metavar="FILE", help="write an overlay of the extraction on the photo")
-    parser.add_argument("--name", default=None, help="course name in the written YAML (default: the map stem)")
-    parser.add_argument("--work-ppm", type=float, default=ExtractConfig.work_ppm,
-                        help="working resolution, px/m (default %(default)s)")
-    parser.add_argument("--spacing", type=float, default=ExtractConfig.spacing_m,
-                        help="output point spacing, m (default %(default)s)")
-
-
-def run_extract(args: argparse.Namespace) -> int:
-    """Extract, print a summary (and the comparison), write the requested files. Returns 0."""
-    config = ExtractConfig(work_ppm=float(args.work_ppm), spacing_m=float(args.spacing))
-    t0 = time.perf_counter()
-    info = read_map_yaml(args.map_yaml)
-    image = read_image(info.image_path)
-    ex = extract_from_image(image, info, config)
-    elapsed = time.perf_counter() - t0
-    print("%s: %dx%d px at %.1f px/m, worked at %.1f px/m; %d strokes, %d loops; %.1f s" % (
-        os.path.basename(info.image_path), ex.image_size[0], ex.image_size[1], info.pixels_per_meter,
-        info.pixels_per_meter * ex.work_scale, len(ex.strokes), len(ex.loops), elapsed))
-    for lane in ex.lanes.values():
-        print("  %-5s lane (%-3s): %6.2f m, %d points, width %.2f m, starts at (%.2f, %.2f) m" % (
-            lane.name, lane.direction, lane.length_m, len(lane.points), lane.width_m,
-            lane.points[0, 0], lane.points[0, 1]))
-    cmp = None
-    if args.compare_waypoints:
-        cmp = compare_waypoints(ex, args.compare_waypoints)
-        print()
-        print(format_comparison(cmp))
-    name = args.name or os.path.splitext(os.path.basename(args.map_yaml))[0]
-    if args.out:
-        write_course_yaml(args.out, ex, name)
-        print("wrote %s" % args.out)
-    if args.csv:
-        write_csv(args.csv, ex)
-        print("wrote %s" % args.csv)
-    if args.debug_png:
-        if not cv2.imwrite(args.debug_png, draw_debug(image, ex, cmp)):
-            raise MapFileError("cannot write %s" % args.debug_png)
-        print("wrote %s" % args.debug_png)
-    return 0
