@@ -64,7 +64,7 @@ from lane_following.control.law import (
     twist_fields,
     ulc_cmd_fields,
 )
-from lane_following.detectors.base import LaneStatus
+from lane_following.lane import LaneStatus
 from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 MODES = ("dbw", "twist")

@@ -7,8 +7,6 @@ a :class:`LaneEstimate` in that frame's pixel coordinates.  The controller
 from __future__ import annotations
 
 import abc
-import enum
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any, Dict, Optional, Tuple, Type
@@ -17,67 +15,7 @@ import numpy as np
 
 from lane_following.params import ConfigBase
 
-Segment = Tuple[float, float, float, float]  # x1, y1, x2, y2 (px)
-
-
-class LaneStatus(enum.IntEnum):
-    """What a detector saw; values equal the ``LaneCenter`` message constants."""
-
-    NO_LINES = 0
-    ONE_LINE = 1
-    TWO_LINES = 2
-    HELD = 3  # no usable lines in this frame: the estimate reuses earlier state
-
-
-@dataclass(frozen=True)
-class LaneEstimate:
-    """One frame's lane centre.
-
-    Attributes:
-        status: what was seen.
-        cx: lane centre x (px) at the look-ahead row; ``nan`` when NO_LINES.
-        cy: look-ahead row (px, 0 = top); ``nan`` when NO_LINES.
-        width, height: size of the detector's input image (px).
-        lines: the lane lines found, as segments (x1, y1, x2, y2) in px.
-        confidence: in [0, 1].
-        processing_ms: detector time for this frame (set by :meth:`LaneDetector.detect`).
-    """
-
-    status: LaneStatus
-    cx: float
-    cy: float
-    width: int
-    height: int
-    lines: Tuple[Segment, ...] = ()
-    confidence: float = 0.0
-    processing_ms: float = 0.0
-
-    @property
-    def midx(self) -> float:
-        """Image centre x (px)."""
-        return self.width / 2.0
-
-    @property
-    def has_center(self) -> bool:
-        return self.status != LaneStatus.NO_LINES and math.isfinite(self.cx) and math.isfinite(self.cy)
-
-    @property
-    def offset(self) -> float:
-        """Normalised lateral offset (cx - midx) / midx in [-1, 1]; > 0 = centre right of image centre."""
-        if not self.has_center:
-            return float("nan")
-        return float(np.clip((self.cx - self.midx) / self.midx, -1.0, 1.0))
-
-    @property
-    def lookahead(self) -> float:
-        """Normalised look-ahead (height - cy) / height in [0, 1]."""
-        if not self.has_center:
-            return float("nan")
-        return float(np.clip((self.height - self.cy) / self.height, 0.0, 1.0))
-
-    @staticmethod
-    def none(width: int, height: int) -> "LaneEstimate":
-        return LaneEstimate(LaneStatus.NO_LINES, float("nan"), float("nan"), int(width), int(height))
+from lane_following.lane import LaneEstimate, LaneStatus, Segment  # noqa: F401  (re-exported)
 
 
 @dataclass(frozen=True)
@@ -160,24 +98,87 @@ def as_gray(image: np.ndarray) -> np.ndarray:
     return image
 
 
-DETECTORS: Dict[str, Type[LaneDetector]] = {}
+# Every algorithm's module has the algorithm's name (lane_following/detectors/<name>.py).
+ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
+
+
+class _Registry(dict):
+    """name -> detector class; reading it imports every algorithm module first (so listing it is complete).
+
+    :func:`detector_class` imports one algorithm only: a node running K-Means never loads torch.
+    """
+
+    def _load(self) -> None:
+        for name in ALGORITHMS:
+            _import_algorithm(name)
+
+    def __getitem__(self, key: str) -> Type[LaneDetector]:
+        self._load()
+        return dict.__getitem__(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        self._load()
+        return dict.__contains__(self, key)
+
+    def __iter__(self):  # type: ignore[no-untyped-def]
+        self._load()
+        return dict.__iter__(self)
+
+    def __len__(self) -> int:
+        self._load()
+        return dict.__len__(self)
+
+    def keys(self):  # type: ignore[no-untyped-def]
+        self._load()
+        return dict.keys(self)
+
+    def items(self):  # type: ignore[no-untyped-def]
+        self._load()
+        return dict.items(self)
+
+    def values(self):  # type: ignore[no-untyped-def]
+        self._load()
+        return dict.values(self)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        self._load()
+        return dict.get(self, key, default)
+
+
+DETECTORS: Dict[str, Type[LaneDetector]] = _Registry()
+
+
+def _import_algorithm(name: str) -> None:
+    import importlib
+
+    importlib.import_module("lane_following.detectors." + name)
 
 
 def register(cls: Type[LaneDetector]) -> Type[LaneDetector]:
     """Class decorator adding a detector to :data:`DETECTORS` under ``cls.name``."""
     if not cls.name:
         raise ValueError("detector class %s has no name" % cls.__name__)
-    DETECTORS[cls.name] = cls
+    dict.__setitem__(DETECTORS, cls.name, cls)
+    return cls
+
+
+def detector_class(name: str) -> Type[LaneDetector]:
+    """The class registered as ``name``, importing only that algorithm's module.
+
+    Raises:
+        KeyError: no such algorithm.
+    """
+    if name in ALGORITHMS:
+        _import_algorithm(name)
+    cls = dict.get(DETECTORS, name)
+    if cls is None:
+        raise KeyError("unknown detector %r; known: %s" % (name, ", ".join(sorted(DETECTORS))))
     return cls
 
 
 def create(name: str, config: Any = None) -> LaneDetector:
     """Instantiate a registered detector by name; ``config`` may be a mapping or a config object."""
-    from lane_following import detectors as _pkg  # noqa: F401  (imports every algorithm module)
-
-    if name not in DETECTORS:
-        raise KeyError("unknown detector %r; known: %s" % (name, ", ".join(sorted(DETECTORS))))
-    cls = DETECTORS[name]
+    cls = detector_class(name)
     if config is not None and not isinstance(config, ConfigBase):
         config = cls.Config.from_mapping(config)
     return cls(config)

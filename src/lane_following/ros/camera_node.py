@@ -20,7 +20,7 @@ from sensor_msgs.msg import CameraInfo, Image
 
 from lane_following.capture import CameraConfig, CaptureError, camera_matrix, open_frames
 from lane_following.cfg import CameraConfig as CameraCfgType
-from lane_following.ros.common import ReconfigureBridge, image_msg, safe_timer
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, image_msg, safe_timer
 
 _REOPEN_FIELDS = ("source", "loop", "device_width", "device_height")
 
@@ -96,4 +96,5 @@ class CameraNode:
 def main() -> None:
     rospy.init_node("camera")
     CameraNode()
+    freeze_gc()
     rospy.spin()

@@ -11,7 +11,7 @@ from typing import Any, Callable, Dict, Optional, Sequence, Tuple, Type
 import rospy
 from dynamic_reconfigure.server import Server
 
-from lane_following.params import ConfigBase, ConfigError
+from lane_following.params import ConfigBase
 
 
 class ReconfigureBridge:
@@ -110,3 +110,16 @@ def image_msg(array: Any, encoding: str, header: Any = None) -> Any:
     if header is not None:
         msg.header = header
     return msg
+
+
+def freeze_gc() -> None:
+    """Exempt everything loaded at start-up from the cyclic garbage collector's full passes.
+
+    A node that has imported OpenCV, scikit-learn or torch holds a few hundred thousand objects; Python's
+    full collection then pauses it for 0.1-0.2 s, longer than the DBW's 100 ms command timeout. Freezing
+    them after start-up (``gc.freeze``, Python >= 3.7) removes that pause; later garbage is still collected.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()

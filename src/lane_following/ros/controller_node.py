@@ -30,7 +30,7 @@ from std_msgs.msg import Bool, Empty
 from lane_following.cfg import VehicleControllerConfig as VehicleControllerCfgType
 from lane_following.control.controller import Command, Event, VehicleControllerConfig, VehicleControllerCore
 from lane_following.msg import LaneCenter
-from lane_following.ros.common import ReconfigureBridge, safe_timer, stamp_to_sec
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate
 
 ENABLE_WAIT = 10.0  # s: how long an enable waits for the DBW to subscribe
@@ -171,4 +171,5 @@ class VehicleControllerNode:
 def main() -> None:
     rospy.init_node("vehicle_controller")
     VehicleControllerNode()
+    freeze_gc()
     rospy.spin()

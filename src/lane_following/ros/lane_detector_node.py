@@ -27,20 +27,20 @@ from typing import Any, Optional, Tuple
 import rospy
 from sensor_msgs.msg import Image
 
-from lane_following.detectors import DETECTORS, LaneEstimate
+from lane_following.detectors import ALGORITHMS, LaneEstimate, detector_class
 from lane_following.imgmsg import ImageFormatError, image_to_mono8
 from lane_following.msg import LaneCenter
-from lane_following.ros.common import ReconfigureBridge, has_subscribers, image_msg, safe_timer, stamp_to_sec
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import estimate_to_msg
 
 
 class LaneDetectorNode:
     def __init__(self) -> None:
         self.algorithm = str(rospy.get_param("~algorithm", "dbscan"))
-        if self.algorithm not in DETECTORS:
+        if self.algorithm not in ALGORITHMS:
             raise SystemExit("lane_detector: unknown ~algorithm %r; known: %s"
-                             % (self.algorithm, ", ".join(sorted(DETECTORS))))
-        cls = DETECTORS[self.algorithm]
+                             % (self.algorithm, ", ".join(ALGORITHMS)))
+        cls = detector_class(self.algorithm)  # imports this algorithm only (no torch for the classical ones)
         self.detector = cls()
         self.is_async = bool(getattr(cls, "ASYNC", False))
         self.pub = rospy.Publisher("lane/center", LaneCenter, queue_size=1)
@@ -132,4 +132,5 @@ class LaneDetectorNode:
 def main() -> None:
     rospy.init_node("lane_detector")
     LaneDetectorNode()
+    freeze_gc()
     rospy.spin()

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from lane_following.detectors.base import LaneEstimate, LaneStatus
+from lane_following.lane import LaneEstimate, LaneStatus
 from lane_following.msg import LaneCenter
 
 # The message constants and the core enum must agree (checked at import: a mismatch is a build bug).

@@ -21,7 +21,7 @@ from sensor_msgs.msg import Image
 from lane_following.cfg import PreprocessorConfig as PreprocessorCfgType
 from lane_following.imgmsg import ImageFormatError, image_to_bgr, image_to_mono8
 from lane_following.preprocess import PreprocessConfig, Preprocessor
-from lane_following.ros.common import ReconfigureBridge, has_subscribers, image_msg
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg
 
 
 class PreprocessorNode:
@@ -67,4 +67,5 @@ def _to_bgr_or_mono(msg: Image) -> Any:
 def main() -> None:
     rospy.init_node("preprocessor")
     PreprocessorNode()
+    freeze_gc()
     rospy.spin()

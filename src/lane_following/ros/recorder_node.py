@@ -23,7 +23,7 @@ from sensor_msgs.msg import Image
 
 from lane_following.imgmsg import ImageFormatError, image_to_mono8
 from lane_following.msg import LaneCenter
-from lane_following.ros.common import stamp_to_sec
+from lane_following.ros.common import freeze_gc, stamp_to_sec
 
 
 class FrameRecorderNode:
@@ -87,6 +87,7 @@ class FrameRecorderNode:
 def main() -> None:
     rospy.init_node("frame_recorder")
     node = FrameRecorderNode()
+    freeze_gc()
     rate = rospy.Rate(10)
     while not rospy.is_shutdown() and not node.done():
         rate.sleep()

@@ -31,7 +31,7 @@ from std_msgs.msg import Bool, Empty
 
 from lane_following.cfg import SimulatorConfig as SimulatorCfgType
 from lane_following.msg import SimTruth, SteeringCmd, SteeringReport, UlcCmd, UlcReport
-from lane_following.ros.common import ReconfigureBridge, image_msg
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, image_msg
 from lane_following.sim.world import Simulator, SimulatorConfig, make_course
 
 REPORT_RATE = 50.0  # Hz, as the real DBW's reports
@@ -236,4 +236,5 @@ class SimulatorNode:
 def main() -> None:
     rospy.init_node("simulator")
     node = SimulatorNode()
+    freeze_gc()
     node.spin()

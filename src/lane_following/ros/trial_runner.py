@@ -24,6 +24,11 @@ Parameters set: /simulator/start_s, /simulator/seed, and /vehicle_controller/spe
     the cfg default of 3 m/s; the node namespaces are cleared between attempts.
 
 rospy can be initialised once per process, so one process runs one ROS-mode trial.
+
+Real time needs the CPU: the controller's 50 Hz heartbeat must reach the (simulated) DBW within its 0.1 s
+timeout.  On a machine saturated by other work the nodes starve, the DBW disengages and the vehicle stops;
+the attempt then ends as ``"stopped"`` with ``end_detail`` saying "DBW disengaged", and ``max_command_gap_s``
+in the result shows the longest gap between recorded SteeringCmds.  The lock-step trial has no such limit.
 """
 from __future__ import annotations
 
@@ -230,7 +235,8 @@ class RosTrialRunner:
         bar = _Progress("%s %s lane, attempt %d/%d" % (plan.algorithm, plan.lane, k + 1, plan.attempts), self.quiet)
         try:
             self._wait_recorder(recorder)
-            argv = ["roslaunch", "lane_following", "lane_following.launch", "vehicle:=sim",
+            where = [plan.launch] if os.path.isabs(plan.launch) else ["lane_following", plan.launch]
+            argv = ["roslaunch"] + where + ["vehicle:=sim",
                     "lane_detector:=" + plan.algorithm, "lane:=" + plan.lane, "course:=" + plan.course,
                     "condition:=" + plan.condition, "speed:=%r" % plan.speed]
             if plan.preset:
