@@ -48,5 +48,6 @@
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/ulc_cmd" to="$(arg vehicle_namespace)/ulc_cmd"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/enable" to="$(arg vehicle_namespace)/enable"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/disable" to="$(arg vehicle_namespace)/disable"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/dbw_enabled" to="$(arg vehicle_namespace)/dbw_enabled"/>
   </node>
 </launch>

@@ -3,6 +3,7 @@
 Subscribes:
     lane/center (lane_following/LaneCenter)
     ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``).
+    vehicle/dbw_enabled (std_msgs/Bool, latched by the DBW): confirms an enable; until then it is re-sent.
 Publishes (mode dbw, Dataspeed-native, under the vehicle's namespace via launch remapping/ns):
     vehicle/steering_cmd (SteeringCmd, CMD_ANGLE), vehicle/ulc_cmd (UlcCmd, SPEED_MODE),
     vehicle/enable, vehicle/disable (std_msgs/Empty) when drive_on turns true / false.
@@ -33,7 +34,8 @@ from lane_following.msg import LaneCenter
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate
 
-ENABLE_WAIT = 10.0  # s: how long an enable waits for the DBW to subscribe
+ENABLE_WAIT = 10.0  # s: how long an enable is retried until the DBW reports enabled
+ENABLE_RETRY = 0.5  # s: between two enables while waiting
 
 
 def _message_types(use_dataspeed: bool) -> Any:
@@ -58,10 +60,13 @@ class VehicleControllerNode:
         self.pub_twist = rospy.Publisher("cmd_vel", Twist, queue_size=1)
         self._timer: Any = None
         self._enable_pending_until: Optional[float] = None
+        self._enable_sent_at = -1e9
+        self._dbw_enabled = False
         self._last_time: Optional[float] = None
         self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config)
         rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
         rospy.Subscriber("~estop", Bool, self._on_estop, queue_size=1)
+        rospy.Subscriber("vehicle/dbw_enabled", Bool, self._on_dbw_enabled, queue_size=1)
         rospy.on_shutdown(self._on_shutdown)
 
     # -- inputs --------------------------------------------------------------------------------
@@ -126,6 +131,8 @@ class VehicleControllerNode:
                 # Not latched (a DBW node restarting must not re-engage by itself), so an enable made before
                 # the DBW subscribed waits for it, for ENABLE_WAIT s at most.
                 self._enable_pending_until = rospy.get_time() + ENABLE_WAIT
+                self._enable_sent_at = -1e9
+                self._dbw_enabled = False  # wait for a fresh report of this enable
                 self._flush_enable()
             elif ev is Event.DISABLE:
                 self._enable_pending_until = None
@@ -133,15 +140,33 @@ class VehicleControllerNode:
                 self.pub_disable.publish(Empty())
 
     def _flush_enable(self) -> None:
-        if self._enable_pending_until is None:
+        """Send the pending enable, again every ENABLE_RETRY s, until the DBW reports itself enabled.
+
+        ``vehicle/enable`` is not latched (a restarting DBW must not engage by itself), so an enable sent
+        before the DBW subscribed is lost; a recorder subscribing first makes the publisher look connected.
+        Once the DBW has reported enabled, a later disengagement (driver override, timeout) is never undone
+        here: the driver re-arms with drive_on.
+        """
+        until = self._enable_pending_until
+        if until is None:
             return
-        if self.pub_enable.get_num_connections() > 0:
+        now = rospy.get_time()
+        if self._dbw_enabled:
+            self._enable_pending_until = None
+            rospy.loginfo("vehicle_controller: DBW reports enabled")
+            return
+        if now > until:
+            rospy.logwarn("vehicle_controller: the DBW did not report enabled within %.0f s of drive_on", ENABLE_WAIT)
+            self._enable_pending_until = None
+            return
+        if self.pub_enable.get_num_connections() > 0 and now - self._enable_sent_at >= ENABLE_RETRY:
             rospy.loginfo("vehicle_controller: drive_on -> enable")
             self.pub_enable.publish(Empty())
-            self._enable_pending_until = None
-        elif rospy.get_time() > self._enable_pending_until:
-            rospy.logwarn("vehicle_controller: nobody subscribes vehicle/enable; enable not sent")
-            self._enable_pending_until = None
+            self._enable_sent_at = now
+
+    def _on_dbw_enabled(self, msg: Bool) -> None:
+        with self._lock:
+            self._dbw_enabled = bool(msg.data)
 
     def _send(self, cmd: Command) -> None:
         if cmd.new_reason:
