@@ -13,8 +13,8 @@ import torch
 
 from lane_following import synth
 from lane_following.detectors import DETECTORS, LaneStatus
-from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, load_model,
-                                              segments_from_fields)
+from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, join_line_clusters,
+                                              load_model, paint_filter, paint_image, same_line, segments_from_fields)
 from lane_following.detectors.deeplsd_net import (OFFICIAL_ARCH, CheckpointError, DeepLSDNet, NetArch,
                                                   expected_keys, infer_arch, load_checkpoint, save_checkpoint)
 from lane_following.detectors.deeplsd_train import (TrainConfig, line_fields, points_to_segments_distance,
@@ -118,6 +118,90 @@ def test_invalid_fields_raise(bad, two_line_fields) -> None:
         df = df[None]
     with pytest.raises(ValueError):
         segments_from_fields(df, ang)
+
+
+# --------------------------------------------------------------------------
+# Lane logic: the paint filter and the pieces of one line
+# --------------------------------------------------------------------------
+
+def _road_with_marks() -> np.ndarray:
+    """``(120, 200) uint8`` road at 120: paint (220) at x 37..43, a tar seam (50) at x 97..103, and two seams
+    at x 150..155 and 162..167 with a strip of bare road between them."""
+    img = np.full((120, 200), 120, np.uint8)
+    img[:, 37:44] = 220
+    img[:, 97:104] = 50
+    img[:, 150:156] = 50
+    img[:, 162:168] = 50
+    return img
+
+
+def test_paint_image_is_the_contrast_above_the_road() -> None:
+    img = _road_with_marks()
+    paint = paint_image(img, 31)
+    assert paint[60, 40] == 100  # 220 - 120
+    assert paint[60, 100] == 0 and paint[60, 10] == 0
+    # A plain white top-hat (opening only) reports 70 on the bare road between the two seams.
+    assert paint[60, 159] == 0
+    opened = cv2.morphologyEx(img, cv2.MORPH_OPEN, cv2.getStructuringElement(cv2.MORPH_RECT, (31, 31)))
+    assert int(img[60, 159]) - int(opened[60, 159]) == 70
+    reach = paint_image(img, 31, reach_px=4)
+    assert reach[60, 47] == 100 and reach[60, 48] == 0  # 4 px beyond the stripe's edge, not 5
+    assert paint_image(img, 5)[60, 40] == 0  # a window narrower than the stripe takes it for road
+
+
+def test_paint_filter_keeps_segments_on_paint_only() -> None:
+    img = _road_with_marks()
+    segs = np.array([[40, 10, 40, 110],     # on the paint
+                     [100, 10, 100, 110],   # on a seam
+                     [159, 10, 159, 110],   # between two seams
+                     [40, 60, 100, 60]],    # from the paint across the road: only its ends are on paint
+                    np.float32)
+    np.testing.assert_array_equal(paint_filter(segs, paint_image(img, 31), 30.0), segs[:1])
+    assert paint_filter(segs, paint_image(img, 31), 101.0).shape == (0, 4)
+
+
+def test_lane_filter_needs_the_image_for_the_paint_filter() -> None:
+    segs = np.array([[40, 10, 40, 110]], np.float32)
+    det = DeepLsdDetector(DeepLsdConfig(paint_contrast=30.0))
+    with pytest.raises(ValueError, match="image"):
+        det.lane_filter(segs, (120, 200))
+    with pytest.raises(ValueError, match="shape"):
+        det.lane_filter(segs, (120, 200), np.zeros((100, 200), np.uint8))
+    assert len(det.lane_filter(segs, (120, 200), _road_with_marks())) == 1
+    assert len(DeepLsdDetector(DeepLsdConfig(paint_contrast=0.0)).lane_filter(segs, (120, 200))) == 1
+
+
+def _curve(y0: float, y1: float, shift: float = 0.0) -> np.ndarray:
+    """Points every 4 rows of a curved lane line ``x = 300 - y + 0.003 y^2`` (+ ``shift``), rows y0..y1."""
+    y = np.arange(y0, y1 + 1e-9, 4.0)
+    return np.stack([300.0 - y + 0.003 * y ** 2 + shift, y], axis=1).astype(np.float32)
+
+
+def test_same_line_follows_a_curve_across_a_gap() -> None:
+    low, high = _curve(200, 260), _curve(60, 110)  # two dashes 90 rows apart
+    assert same_line(low, high, 5.0) and same_line(high, low, 5.0)
+    # Continuing the lower dash straight (its own least-squares line) would miss the upper one by ~40 px.
+    m, b = np.polyfit(low[:, 1], low[:, 0], 1)
+    assert abs(m * 110 + b - high[-1, 0]) > 30.0
+    assert not same_line(low, _curve(60, 110, shift=300.0), 80.0)  # the other lane line
+    # Pieces that share rows: one line broken by a cut, or two distinct lines.
+    assert same_line(_curve(100, 180), _curve(170, 260), 5.0)
+    assert not same_line(_curve(100, 260), _curve(100, 260, shift=-250.0), 80.0)
+    one_row = np.array([[10.0, 50.0], [20.0, 50.0]], np.float32)
+    assert not same_line(one_row, one_row + 1.0, 80.0)  # no lean to follow
+
+
+def test_join_line_clusters_takes_the_other_line_not_another_dash() -> None:
+    low, high = _curve(200, 260), _curve(60, 110)
+    right = _curve(20, 100, shift=300.0)  # leaves the image by its side at row 100
+    clusters = [low, high, right]  # lowest-reaching first
+    plain = join_line_clusters(clusters, 0.0)
+    assert len(plain) == 2 and plain[1] is high  # the paper's choice: two dashes of one line
+    lines = join_line_clusters(clusters, 80.0)
+    assert len(lines) == 2
+    assert len(lines[0]) == len(low) + len(high) and np.array_equal(lines[1], right)
+    assert len(join_line_clusters([low, high], 80.0)) == 1
+    assert join_line_clusters([], 80.0) == []
 
 
 # --------------------------------------------------------------------------
@@ -319,6 +403,48 @@ def test_flip_average_makes_the_fields_mirror_symmetric(straight_frame) -> None:
     np.testing.assert_allclose(m.df, a.df[:, ::-1], atol=1e-5)
     diff = np.abs(np.mod(m.line_level - (math.pi - a.line_level[:, ::-1]) + math.pi / 2, math.pi) - math.pi / 2)
     assert float(np.max(diff[a.df < 3.0])) < 1e-3
+
+
+def _true_centre_x(camera, pose, lane, s: float, row: float) -> float:
+    """x (px) where the lane's centre line ahead of ``s`` first crosses image ``row`` (full-frame px)."""
+    ahead = np.column_stack(lane.pose_at(s + np.arange(0.0, 20.0, 0.05))[:2])
+    uv = camera.project_world(pose, ahead)
+    uv = uv[np.isfinite(uv[:, 1])]
+    cross = np.nonzero(np.diff(np.sign(uv[:, 1] - row)))[0]
+    assert len(cross), "the centre line never reaches row %.0f" % row
+    (u0, v0), (u1, v1) = uv[cross[0]], uv[cross[0] + 1]
+    return float(u0 + (row - v0) / (v1 - v0) * (u1 - u0))
+
+
+#: Simulated Lot H frames (lane, s in m, vehicle on the centre line) where the paper's plain lane logic took
+#: a tar seam or crack, or a second dash of one line, for a lane line (closed-loop departure of the outer
+#: lane at s ~ 28 m before the paint filter and the joining of line pieces).
+COURSE_FRAMES = (("outer", 2.0), ("outer", 20.0), ("outer", 30.0), ("inner", 2.0), ("inner", 30.0),
+                 ("inner", 50.0))
+
+
+def test_course_frames_seams_and_dashes_are_not_lane_lines(detector) -> None:
+    from lane_following.preprocess import Preprocessor
+    from lane_following.sim.camera import CameraModel
+    from lane_following.sim.world import Simulator, make_course
+
+    course = make_course("lot_h_replica", seed=0)
+    camera, pre = CameraModel(), Preprocessor()
+    plain = DeepLsdDetector(DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0))
+    errors, plain_errors = [], []
+    for lane, s in COURSE_FRAMES:
+        sim = Simulator(course, lane)
+        sim.reset(s)
+        frame = sim.render()
+        gray = pre.crop_gray(frame)
+        top = frame.shape[0] - gray.shape[0]
+        for det, out in ((detector, errors), (plain, plain_errors)):
+            est = det.detect(gray).estimate
+            assert est.has_center, (lane, s)
+            out.append(est.cx - _true_centre_x(camera, sim.state.pose, sim.lane, s, est.cy + top))
+    assert np.max(np.abs(errors)) < 35.0, np.round(errors)
+    # The same frames with the paper's plain logic: these frames do exercise the failure.
+    assert np.median(np.abs(plain_errors)) > 100.0, np.round(plain_errors)
 
 
 @pytest.mark.parametrize("value", [0, 128, 255])

@@ -14,13 +14,23 @@ Pipeline per frame:
    regions on each strip, each segment is moved onto the ridge crest, and
    DeepLSD's outlier filter keeps segments whose samples agree with the
    distance *and* angle fields;
-3. the paper's lane logic: polygon mask, length and slope filters, points
-   sampled along the segments, DBSCAN, the two clusters reaching nearest the
-   bottom of the image (the vehicle), lane centre between them (the mean of
-   their centroids, or, by default, of their least-squares lines at the mean
-   centroid row: ``centre_mode``, as the DBSCAN detector); one cluster: its
+3. the paper's lane logic: polygon mask, length and slope filters, a paint
+   filter (:func:`paint_filter`: DeepLSD finds dark lines too, and the course's
+   tar seams, cracks and shadow edges outnumber its lane lines; only segments
+   brighter than the road around them are kept), points sampled along the
+   segments, DBSCAN, the two lines reaching nearest the bottom of the image
+   (the vehicle), where the clusters that continue a line already chosen (the
+   dashes of a centre line, a line broken by the cut lines or the image
+   border) are joined to it rather than taken for the other line
+   (:func:`join_line_clusters`); lane centre between the two lines (the mean
+   of their centroids, or, by default, of their least-squares lines at the
+   mean centroid row: ``centre_mode``, as the DBSCAN detector); one line: its
    centroid plus the static perspective offset towards the lane (as the
    DBSCAN and Largest Contour detectors, sections VI-1 and VI-4).
+   ``paint_contrast = 0`` and ``same_line_px = 0`` give the paper's plain
+   logic, which on the simulated Lot H course takes seams and second dashes
+   for lane lines (median lane-centre error ~80 px on centred frames, and a
+   departure after ~10-20 s of the outer-lane trial).
 
 ``flip_average`` (default off) also runs the network on the mirrored frame
 and averages the fields: the convolutions are not mirror-symmetric, the fields
@@ -92,11 +102,14 @@ class DeepLsdConfig(ConfigBase):
     mask_polygon: str = cfg_field("0.0,1.0;0.35,0.0;0.65,0.0;1.0,1.0")
     min_length_px: float = cfg_field(8.0, 0.0, 2000.0)
     min_abs_slope: float = cfg_field(0.3, 0.0, 100.0)
+    paint_contrast: float = cfg_field(30.0, 0.0, 255.0)
+    paint_window_px: int = cfg_field(31, 3, 255)
     point_step_px: float = cfg_field(4.0, 0.5, 100.0)
     max_points: int = cfg_field(2000, 10, 20000)
     eps_px: float = cfg_field(25.0, 1.0, 1000.0)
     min_samples: int = cfg_field(3, 1, 100)
     min_cluster_points: int = cfg_field(5, 1, 10000)
+    same_line_px: float = cfg_field(80.0, 0.0, 1000.0)
     centre_mode: str = cfg_field("common_row")
     offset_top_frac: float = cfg_field(0.28, 0.0, 1.0)
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
@@ -370,6 +383,117 @@ def _merge_parallel(segs: np.ndarray, tol_px: float, angle_deg: float = 6.0) -> 
 
 
 # --------------------------------------------------------------------------
+# Paint filter
+# --------------------------------------------------------------------------
+
+def paint_image(gray: np.ndarray, window_px: int, reach_px: int = 0) -> np.ndarray:
+    """How much brighter than the road around it each pixel is (intensity units).
+
+    DeepLSD finds every line-like structure, dark ones too (tar seams, cracks, shadow edges: paper section
+    VI-5, "the model detected noise, such as cracks"); lane paint is brighter than the road around it.  The
+    road level is estimated by a grey closing over a ``window_px`` square, which fills dark structures
+    narrower than the window (seams, cracks), followed by a grey opening, which removes bright ones (the
+    paint); the contrast is ``gray`` minus that level, saturated at 0, so it does not depend on the
+    illumination.  A plain white top-hat (opening only) is not enough: the strip of bare road between two
+    close dark seams then looks like paint.  A final grey dilation over ``2 reach_px + 1`` lets a segment a
+    few pixels off the stripe's centre still see it.
+
+    Args:
+        gray: ``(H, W) uint8`` detector input.
+        window_px: side of the square window (px, >= 1); wider than the widest lane line and dark seam.
+        reach_px: dilation radius (px, >= 0).
+
+    Returns:
+        ``(H, W) uint8`` contrast.
+    """
+    k = max(1, int(window_px))
+    kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (k, k))
+    road = cv2.morphologyEx(cv2.morphologyEx(gray, cv2.MORPH_CLOSE, kernel), cv2.MORPH_OPEN, kernel)
+    top = cv2.subtract(gray, road)
+    r = max(0, int(reach_px))
+    if r > 0:
+        top = cv2.dilate(top, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1)))
+    return top
+
+
+def paint_filter(segs: np.ndarray, paint: np.ndarray, min_contrast: float, n: int = 9) -> np.ndarray:
+    """Keep the segments whose median :func:`paint_image` contrast along their inner 80 % is >= ``min_contrast``.
+
+    Args:
+        segs: ``(N, 4)`` segments (px of ``paint``).
+        paint: ``(H, W)`` contrast image.
+        min_contrast: intensity units.
+        n: samples per segment (the ends are skipped: LSD may run a segment past the end of a dash).
+
+    Returns:
+        the kept rows of ``segs``.
+    """
+    if len(segs) == 0:
+        return segs
+    p1, p2 = segs[:, 0:2].astype(np.float64), segs[:, 2:4].astype(np.float64)
+    t = np.linspace(0.1, 0.9, n)[None, :, None]
+    pts = p1[:, None, :] + t * (p2 - p1)[:, None, :]
+    contrast = np.median(_nearest(paint, pts[..., 0], pts[..., 1]), axis=1)
+    return segs[contrast >= float(min_contrast)]
+
+
+# --------------------------------------------------------------------------
+# Clusters -> lane lines
+# --------------------------------------------------------------------------
+
+def same_line(a: np.ndarray, b: np.ndarray, tol_px: float) -> bool:
+    """Whether clusters ``a`` and ``b`` (``(K, 2)`` points, px) are pieces of one lane line.
+
+    Each piece's least-squares line ``x = m y + c`` gives its position and lean.  Pieces that share rows
+    are one line when their lines are within ``tol_px`` of each other at the middle shared row.  Pieces
+    one above the other are one line when the lower one, continued from its top end to the upper one's
+    bottom end with the mean of the two slopes (exact for a curve whose lean changes linearly with the row,
+    as a lane line's does in a curve), arrives within ``tol_px`` of it.  Two distinct lane lines are a lane
+    width apart (hundreds of px on the course camera) along any such path.
+    """
+    fa, fb = common.fit_x_of_y(a), common.fit_x_of_y(b)
+    if fa is None and fb is None:
+        return False
+    fa = fa if fa is not None else (fb[0], float(a[:, 0].mean() - fb[0] * a[:, 1].mean()))  # type: ignore[index]
+    fb = fb if fb is not None else (fa[0], float(b[:, 0].mean() - fa[0] * b[:, 1].mean()))
+    if float(a[:, 1].max()) < float(b[:, 1].max()):
+        a, b, fa, fb = b, a, fb, fa  # a is the lower piece
+    a_top, b_bottom = float(a[:, 1].min()), float(b[:, 1].max())
+    if b_bottom >= a_top:  # shared rows
+        y = 0.5 * (max(a_top, float(b[:, 1].min())) + min(float(a[:, 1].max()), b_bottom))
+        return abs((fa[0] - fb[0]) * y + fa[1] - fb[1]) <= tol_px
+    x_pred = fa[0] * a_top + fa[1] + 0.5 * (fa[0] + fb[0]) * (b_bottom - a_top)
+    return abs(x_pred - (fb[0] * b_bottom + fb[1])) <= tol_px
+
+
+def join_line_clusters(clusters: Sequence[np.ndarray], same_line_px: float, count: int = 2) -> List[np.ndarray]:
+    """Up to ``count`` lane lines from clusters ordered lowest-reaching first (section VI-4's choice).
+
+    DBSCAN splits one line into several clusters where it has gaps (the dashes of a centre line; a solid
+    line broken where the cut lines or the image border interrupt its segments), and the paper's "two
+    clusters nearest the bottom" are then often two pieces of one line: the centre is taken on that line.
+    Here each cluster that is :func:`same_line` as a piece of a line already chosen joins that line; the
+    others become new lines, in order, while fewer than ``count`` are chosen.  ``same_line_px <= 0`` is the
+    paper's plain choice (the first ``count`` clusters).
+
+    Returns:
+        up to ``count`` ``(K_i, 2)`` point arrays (a line's pieces concatenated).
+    """
+    if same_line_px <= 0.0:
+        return list(clusters[:count])
+    lines = []  # type: List[List[np.ndarray]]
+    for c in clusters:
+        for pieces in lines:
+            if any(same_line(p, c, same_line_px) for p in pieces):
+                pieces.append(c)
+                break
+        else:
+            if len(lines) < count:
+                lines.append([c])
+    return [np.concatenate(p, axis=0) for p in lines]
+
+
+# --------------------------------------------------------------------------
 # The detector
 # --------------------------------------------------------------------------
 
@@ -496,8 +620,18 @@ class DeepLsdDetector(LaneDetector):
         segs[:, [1, 3]] = (segs[:, [1, 3]] + 0.5) * sy - 0.5
         return segs.astype(np.float32)
 
-    def lane_filter(self, segs: np.ndarray, shape: Tuple[int, int]) -> np.ndarray:
-        """The paper's mask, length and slope filters on input-px segments."""
+    def lane_filter(self, segs: np.ndarray, shape: Tuple[int, int],
+                    image: Optional[np.ndarray] = None) -> np.ndarray:
+        """The paper's mask, length and slope filters on input-px segments, and the paint filter.
+
+        Args:
+            segs: ``(N, 4) float32`` segments (detector-input px).
+            shape: ``(H, W)`` of the detector input.
+            image: the ``(H, W) uint8`` detector input; needed when ``paint_contrast > 0``.
+
+        Raises:
+            ValueError: ``paint_contrast > 0`` without ``image``, or an image of another shape.
+        """
         cfg = self.config  # type: DeepLsdConfig  # type: ignore[assignment]
         if len(segs) and cfg.mask_enable:
             poly = (cfg.polygon() * np.array([shape[1] - 1, shape[0] - 1], np.float64)).astype(np.float32)
@@ -505,7 +639,17 @@ class DeepLsdDetector(LaneDetector):
             inside = np.array([cv2.pointPolygonTest(poly, (float(x), float(y)), False) >= 0 for x, y in mid],
                               bool)
             segs = segs[inside]
-        return common.filter_segments(segs, cfg.min_length_px, cfg.min_abs_slope)
+        segs = common.filter_segments(segs, cfg.min_length_px, cfg.min_abs_slope)
+        if len(segs) and cfg.paint_contrast > 0.0:
+            if image is None:
+                raise ValueError("paint_contrast > 0 needs the detector input image")
+            gray = as_gray(image)
+            if gray.shape[:2] != tuple(shape):
+                raise ValueError("image %s does not match the fields' input shape %s" % (gray.shape, shape))
+            # The crest of a field ridge is known to about one field pixel: look that far around it.
+            reach = int(math.ceil(1.0 / max(cfg.input_scale, 1e-3)))
+            segs = paint_filter(segs, paint_image(gray, cfg.paint_window_px, reach), cfg.paint_contrast)
+        return segs
 
     def lane_from_fields(self, fields: LineFields, image: Optional[np.ndarray] = None,
                          debug: bool = False) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
@@ -520,7 +664,7 @@ class DeepLsdDetector(LaneDetector):
         h, w = fields.input_shape
         ref = np.zeros((h, w), np.uint8) if image is None else image
         all_segs = self.segments(fields)
-        segs = self.lane_filter(all_segs, (h, w))
+        segs = self.lane_filter(all_segs, (h, w), image)
         pts = np.zeros((0, 2), np.float32)
         labels = np.zeros(0, np.int64)
         chosen = []  # type: List[np.ndarray]
@@ -530,7 +674,8 @@ class DeepLsdDetector(LaneDetector):
                 keep = np.linspace(0, len(pts) - 1, cfg.max_points).round().astype(np.int64)
                 pts, seg_idx = pts[keep], seg_idx[keep]
             labels = _dbscan(pts, cfg.eps_px, cfg.min_samples)
-            chosen = common.clusters_nearest_bottom(pts, labels, 2, cfg.min_cluster_points)
+            clusters = common.clusters_nearest_bottom(pts, labels, len(pts), cfg.min_cluster_points)
+            chosen = join_line_clusters(clusters, cfg.same_line_px, 2)
         estimate = self._centre(chosen, ref)
         dbg = None
         if debug:
