@@ -17,14 +17,14 @@ lane_detector:
   min_line_length_px: 10
   max_line_gap_px: 10
   min_abs_slope: 0.5
-  # H10: 3x (all segments, below) joins consecutive centre-line dashes into one cluster.
+  # 3x (all segments, below) joins consecutive centre-line dashes into one cluster.
   extension_factor: 3.0
-  # H10: long near dashes are extended too (100 px left two dashes of one line as "two lines" in curves).
+  # long near dashes are extended too (100 px left two dashes of one line as "two lines" in curves).
   extension_max_length_px: 1000
   line_thickness_px: 2
   percent_downsample: 10.0
   max_points: 200
-  # H10: bridges the 1.1-1.5 m dash gaps; still well below the lane width (>= 359 px at the ROI top).
+  # bridges the 1.1-1.5 m dash gaps; still well below the lane width (>= 359 px at the ROI top).
   eps_px: 200.0
   min_samples: 3
   min_cluster_points: 10
@@ -32,6 +32,6 @@ lane_detector:
   offset_top_frac: 0.28
   offset_bottom_frac: 0.53
 vehicle_controller:
-  # H10: with clean clusters 0.5-1.2 completes both lanes; 0.65 keeps mean |cte| low.
+  # with clean clusters 0.5-1.2 completes both lanes; 0.65 keeps mean |cte| low.
   sensitivity: 0.65
   stale_timeout: 0.15

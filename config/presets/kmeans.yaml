@@ -20,6 +20,6 @@ lane_detector:
   warm_start: true
   max_held_frames: 30
 vehicle_controller:
-  # H10: 1.0 cut every corner (mean |cte| 0.22-0.26 m); 0.5 under-steers into the 4 m corner; 0.7 completes both lanes.
+  # 1.0 cut every corner (mean |cte| 0.22-0.26 m); 0.5 under-steers into the 4 m corner; 0.7 completes both lanes.
   sensitivity: 0.7
   stale_timeout: 0.15

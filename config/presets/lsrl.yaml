@@ -30,6 +30,6 @@ lane_detector:
   fallback: lane_width
   lane_width_frac: 0.667
 vehicle_controller:
-  # H10: 1.0 cut the inner 4 m corner off the lane (cte -0.73 m); 0.4 under-steers there; 0.65 sits mid-window.
+  # 1.0 cut the inner 4 m corner off the lane (cte -0.73 m); 0.4 under-steers there; 0.65 sits mid-window.
   sensitivity: 0.65
   stale_timeout: 0.15

@@ -71,7 +71,7 @@ class SimulatorConfig(ConfigBase):
     imu_bias: float = cfg_field(0.003, -0.05, 0.05)
     imu_quantum: float = cfg_field(0.0002, 0.0, 0.01)
     gps_rate: float = cfg_field(10.0, 0.1, 100.0)
-    gps_noise: float = cfg_field(0.02, 0.0, 10.0)
+    gps_noise: float = cfg_field(0.003, 0.0, 10.0)
     origin_latitude_deg: float = cfg_field(42.4721114, -85.0, 85.0)
     origin_longitude_deg: float = cfg_field(-83.2500621, -180.0, 180.0)
     origin_altitude: float = cfg_field(200.0, -500.0, 9000.0)
