@@ -16,6 +16,6 @@ lane_detector:
   offset_top_frac: 0.28
   offset_bottom_frac: 0.53
 vehicle_controller:
-  # 0.6-1.0 complete the outer lane; 0.7 halves the corner cutting of 1.0. (The inner lane is out of reach: see H10 report.)
+  # 0.6-1.0 complete the outer lane; 0.7 halves the corner cutting of 1.0. The inner 4 m corner is out of reach for a single-line follower at 1.5 m/s.
   sensitivity: 0.7
   stale_timeout: 0.15
