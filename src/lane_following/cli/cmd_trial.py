@@ -38,6 +38,10 @@ def register(sub: Any) -> None:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--top-speed-laps", type=int, default=5)
     s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
+    s.add_argument("--outer-speeds", nargs="+", type=float, default=None,
+                   help="top-speed grid on the outer lane, m/s (default 2.0 2.5 ... 5.0)")
+    s.add_argument("--inner-speeds", nargs="+", type=float, default=None,
+                   help="top-speed grid on the inner lane, m/s (default 1.5 2.0 ... 4.0)")
     s.add_argument("--conditions", nargs="*", default=None, help="conditions for adaptability (default: all)")
     s.add_argument("--condition-laps", type=int, default=1)
     s.add_argument("--latency-ms", type=float, default=None,
@@ -163,6 +167,13 @@ def run_study_cmd(args: Any) -> int:
                      condition_laps=args.condition_laps)
     if args.no_top_speed:
         plan = replace(plan, top_speeds={})
+    elif args.outer_speeds or args.inner_speeds:
+        grid = dict(plan.top_speeds)
+        if args.outer_speeds:
+            grid["outer"] = tuple(args.outer_speeds)
+        if args.inner_speeds:
+            grid["inner"] = tuple(args.inner_speeds)
+        plan = replace(plan, top_speeds=grid)
     from lane_following.evaluation.study import plan_jobs
 
     n_jobs = len(plan_jobs(plan))
