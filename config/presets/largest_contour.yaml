@@ -10,6 +10,8 @@ preprocessor:
 lane_detector:
   dilate_iterations: 3
   dilate_kernel_px: 5
+  # right completes the outer lane; the inner lane's right line leaves the view in its right corners (left completes the
+  # inner lane but loses the outer lane's 7 m corner): no single side drives both lanes.
   follow_side: right
   search_half_only: true
   min_area_frac: 0.002
