@@ -18,7 +18,7 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from lane_following.detectors import DETECTORS, LaneDetector, LaneEstimate, create
+from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, create
 from lane_following.detectors import common
 
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
@@ -66,7 +66,7 @@ def _known() -> List[str]:
 # shared
 # --------------------------------------------------------------------------
 
-def _setup(algorithm: str, config: Optional[str]) -> Tuple[Any, LaneDetector]:
+def setup_pipeline(algorithm: str, config: Optional[str]) -> Tuple[Any, LaneDetector]:
     """The Preprocessor and the detector configured from a preset (cfg defaults without one)."""
     from lane_following.preprocess import PreprocessConfig, Preprocessor
 
@@ -87,6 +87,19 @@ def detector_input(detector: LaneDetector, frame_bgr: np.ndarray, result: Any) -
     return result.image
 
 
+def detect_frame(pre: Any, detector: LaneDetector, frame_bgr: np.ndarray,
+                 debug: bool = False) -> Tuple[Any, DetectorOutput, float]:
+    """Preprocessing + detection of one frame: (PreprocessResult, DetectorOutput, preprocessing ms).
+
+    The estimate is in the detector's input pixels (the ROI, bird's-eye if the Preprocessor warps);
+    ``result.roi`` and ``result.warp_matrix`` map it back to the frame.
+    """
+    t0 = time.perf_counter()
+    result = pre.process(frame_bgr)
+    pre_ms = (time.perf_counter() - t0) * 1000.0
+    return result, detector.detect(detector_input(detector, frame_bgr, result), debug=debug), pre_ms
+
+
 def _num(x: float, nd: int = 3) -> Optional[float]:
     """JSON-safe number: NaN/inf -> None."""
     return round(float(x), nd) if math.isfinite(x) else None
@@ -105,17 +118,14 @@ def estimate_record(estimate: LaneEstimate) -> Dict[str, Any]:
 def run_detect(args: argparse.Namespace) -> int:
     from lane_following.frames import iter_frames
 
-    pre, detector = _setup(args.algorithm, args.config)
+    pre, detector = setup_pipeline(args.algorithm, args.config)
     frames = iter_frames(args.inputs, topic=args.topic)  # checks every input before anything runs
     if args.debug_out:
         os.makedirs(args.debug_out, exist_ok=True)
     for n, frame in enumerate(frames):
         if args.max_frames and n >= args.max_frames:
             break
-        t0 = time.perf_counter()
-        result = pre.process(frame.image)
-        pre_ms = (time.perf_counter() - t0) * 1000.0
-        out = detector.detect(detector_input(detector, frame.image, result), debug=bool(args.debug_out))
+        result, out, pre_ms = detect_frame(pre, detector, frame.image, debug=bool(args.debug_out))
         record = {"input": frame.source, "frame": int(frame.index), "algorithm": args.algorithm}
         record.update(estimate_record(out.estimate))
         record["preprocess_ms"] = _num(pre_ms, 4)
@@ -157,7 +167,7 @@ def centre_error_px(estimate: LaneEstimate, roi: Sequence[int], center_x: np.nda
 def bench_detector(name: str, config: Optional[str], frames: List[Any], results: List[Any],
                    n_timed: int) -> Dict[str, Any]:
     """Latency and accuracy of one detector (see the ``bench`` description)."""
-    pre, det = _setup(name, config)
+    pre, det = setup_pipeline(name, config)
     inputs = [detector_input(det, f.image, r) for f, r in zip(frames, results)]
     for x in inputs[: min(len(inputs), 10)]:  # warm-up: caches, first-call costs (sklearn imports, warp matrix)
         det.detect(x)
