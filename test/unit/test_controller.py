@@ -28,8 +28,9 @@ W, H = 640, 480
 FPS = 30.0
 
 
-def lane(cx: float = 320.0, cy: float = 300.0, status: LaneStatus = LaneStatus.TWO_LINES) -> LaneEstimate:
-    return LaneEstimate(status, cx, cy, W, H)
+def lane(cx: float = 320.0, cy: float = 300.0, status: LaneStatus = LaneStatus.TWO_LINES,
+         confidence: float = 1.0) -> LaneEstimate:
+    return LaneEstimate(status, cx, cy, W, H, confidence=confidence)
 
 
 NO_LINES = LaneEstimate.none(W, H)
@@ -272,7 +273,8 @@ def test_nan_now_gives_a_stop_command(core) -> None:
     assert c is not None and c.reason is SafetyReason.INVALID_INPUT and c.speed_mps == 0.0
 
 
-def test_recovers_when_good_input_returns(core) -> None:
+def test_recovers_when_good_input_returns(config) -> None:
+    core = VehicleControllerCore(config.replace(fault_latch=False))
     core.on_lane_center(lane(cx=float("nan")), 0.0, 0.0)
     c = core.on_lane_center(lane(), 0.033, 0.033)
     assert c.reason is SafetyReason.OK and c.speed_mps == 2.0
@@ -336,10 +338,16 @@ def test_no_lines_timeout_zero_stops_at_once(config) -> None:
     assert core.on_lane_center(NO_LINES, 0.0, 0.0).reason is SafetyReason.NO_LINES_TIMEOUT
 
 
-def test_lines_back_resume_driving(core) -> None:
+def test_lines_back_resume_driving_once_the_window_is_good(config) -> None:
+    core = VehicleControllerCore(config.replace(fault_latch=False))
     drive(core, lambda t: NO_LINES, 0.0, 1.5)
-    c = core.on_lane_center(lane(), 1.55, 1.55)
-    assert c.reason is SafetyReason.OK and c.speed_mps == 2.0
+    first = core.on_lane_center(lane(), 1.55, 1.55)
+    assert first.reason is SafetyReason.NO_LINES_TIMEOUT  # one good frame does not end the blind period
+    cmds = drive(core, lambda t: lane(), 1.55 + 1 / FPS, 1.0)
+    resumed = [c for c in cmds if c.reason is SafetyReason.OK]
+    assert resumed and resumed[-1] is cmds[-1] and cmds[-1].speed_mps == 2.0
+    # min_good_share 0.6 of the frames within good_window_s 0.5 s: about 0.3 s of good frames
+    assert resumed[0].now - 1.55 == pytest.approx(0.6 * config.good_window_s, abs=2 / FPS)
 
 
 # ------------------------------------------------------------------ e-stop

@@ -1,16 +1,19 @@
 """The Vehicle Controller core (paper section VII): lane centre -> steering and speed setpoints, fail-safe.
 
 ROS-free; ``lane_following.ros.controller_node`` adapts it: each ``LaneCenter``
-becomes a :class:`~lane_following.detectors.base.LaneEstimate` and a call to
+becomes a :class:`~lane_following.lane.LaneEstimate` and a call to
 :meth:`VehicleControllerCore.on_lane_center`; a timer calls
-:meth:`VehicleControllerCore.on_timer` every :attr:`VehicleControllerCore.timer_period`;
-dynamic_reconfigure changes go to :meth:`VehicleControllerCore.set_config`, whose
-:class:`Event` list says when to publish ``vehicle/enable`` / ``vehicle/disable``.
-Each returned :class:`Command` carries the field values of ``SteeringCmd`` +
-``UlcCmd`` (mode ``dbw``) or ``Twist`` (mode ``twist``).  All times are float
-seconds passed in by the caller (the core has no clock), on one clock: ``stamp``
-is the estimate's capture time (``LaneCenter.header.stamp``), ``now`` the time of
-the call.
+:meth:`VehicleControllerCore.on_timer` every :attr:`VehicleControllerCore.timer_period`
+and publishes what :meth:`VehicleControllerCore.enable_events` returns;
+``vehicle/dbw_enabled``, ``vehicle/steering_report`` and the e-stop go to
+:meth:`~VehicleControllerCore.on_dbw_enabled`, :meth:`~VehicleControllerCore.on_steering_report`
+and :meth:`~VehicleControllerCore.set_estop`; dynamic_reconfigure changes go to
+:meth:`VehicleControllerCore.set_config`, whose :class:`Event` list says when
+drive_on turned on or off.  Each returned :class:`Command` carries the field
+values of ``SteeringCmd`` + ``UlcCmd`` (mode ``dbw``) or ``Twist`` (mode
+``twist``).  All times are float seconds passed in by the caller (the core has
+no clock), on one clock: ``stamp`` is the estimate's capture time
+(``LaneCenter.header.stamp``), ``now`` the time of the call.
 
 Behaviour:
 
@@ -25,28 +28,74 @@ Behaviour:
   or at once when the safety state changed.  The setpoint keeps moving towards its
   target at the rate limit on re-sends, so the steering ramps at the timer rate
   rather than in camera-frame steps.
-* Fail-safe (:class:`SafetyReason`, in priority order): ESTOP (latched when
-  ``estop_latch``), DRIVE_OFF, a latched fault (``fault_latch``), NO_INPUT_YET,
-  INVALID_INPUT (non-finite or out-of-range values, a capture stamp in the
-  future by more than the stale timeout), STALE (the estimate's own ``stale``
-  flag, or ``now - stamp`` or ``now - receive time`` over ``stale_timeout``),
-  NO_LINES_TIMEOUT (NO_LINES since a capture time at least ``no_lines_timeout``
-  ago), INTERNAL_ERROR (any exception in the core).  Anything but OK commands
-  speed 0.  On faults the steering is held at the last angle sent; with
+* Safety state (:class:`SafetyReason`, in priority order): ESTOP (the e-stop
+  input; latched when ``estop_latch``), ESTOP_SILENT (e-stop liveness, below),
+  DRIVE_OFF, DBW_DISENGAGED / DRIVER_OVERRIDE / DBW_FAULT (below), a latched
+  fault (``fault_latch``), NO_INPUT_YET, INVALID_INPUT, STALE (the estimate's own
+  ``stale`` flag, or ``now - stamp`` or ``now - receive time`` over
+  ``stale_timeout``), NO_LINES_TIMEOUT, INTERNAL_ERROR (any exception in the
+  core).  Anything but OK commands speed 0, and a stop carries ``stop_decel`` and
+  ``stop_jerk`` (UlcCmd ``linear_decel``, ``jerk_limit_brake`` and
+  ``jerk_limit_throttle``: a stop from 2 m/s is at standstill within 1.0 s in the
+  simulator).  On faults the steering is held at the last angle sent; with
   DRIVE_OFF it keeps following the lane (the DBW is disabled then, so the
   setpoint is ready when it is enabled).  ``new_reason`` is true on the first
   command of each reason so the node logs it once.
-* HELD and ONE_LINE estimates steer like TWO_LINES.  A NO_LINES estimate holds
-  the steering target and speed until ``no_lines_timeout``.  An estimate whose
-  capture stamp is older than the last one used is dropped (counted in
+* Re-arm: switching drive_on off and on again clears every latch (faults,
+  a released e-stop, e-stop silence, DBW disengagement) and forgets the input
+  history (stamps, the good-frame window, the expected image size).
+* Latches: with ``fault_latch`` (default) STALE, NO_LINES_TIMEOUT, INVALID_INPUT
+  and INTERNAL_ERROR while armed stop the car until re-arm; without it driving
+  resumes when good input returns.  DBW disengagement and e-stop silence always
+  need a re-arm (nothing but the operator may re-engage a car that a driver or
+  the DBW took back).
+* Input plausibility (INVALID_INPUT, the :class:`InputFault` named in the
+  command): a known status; finite values; width and height within
+  ``[MIN_IMAGE_PX, MAX_IMAGE_PX]`` and equal to the size of the first accepted
+  estimate since the last re-arm (the detector's input size is fixed by the
+  preprocessor's crop: a different size is a fault until re-arm); ``midx``
+  (when given) within ``MIDX_TOLERANCE_PX`` of ``width / 2``; ``cy`` within the
+  image rows; ``|cx - midx| / midx`` at most ``max_lane_offset``; ``confidence``
+  within [0, 1]; ``line_count`` (when given) equal to the lines received and
+  consistent with the status (NO_LINES: 0, ONE_LINE: 0 or 1, TWO_LINES: 0 or
+  >= 2, 0 meaning "not reported"); a capture stamp at most ``stale_timeout`` in
+  the future.  A rejected estimate never becomes the time reference: later good
+  frames are judged on their own.
+* Lane lost (NO_LINES_TIMEOUT): a frame is *good* when it has a centre (ONE_LINE,
+  TWO_LINES, HELD) and ``confidence >= min_confidence``; otherwise (NO_LINES, or a
+  low confidence) it is *blind* and holds the steering target and speed.  The
+  first blind frame starts a blind period; it ends only when, among the frames
+  captured since it started and within the last ``good_window_s``, the share of
+  good frames reaches ``min_good_share``.  A blind period of ``no_lines_timeout``
+  stops the car.  One good frame among blind ones therefore cannot restart the
+  timer: 96 % NO_LINES with a TWO_LINES every 0.9 s stops at ``no_lines_timeout``
+  after the first NO_LINES and stays stopped.
+* E-stop liveness: with ``estop_timeout`` > 0, once any e-stop message has been
+  received (the publisher is expected to repeat its state, e.g. Bool false at
+  10 Hz), a silence longer than ``estop_timeout`` while armed is ESTOP_SILENT
+  until re-arm (and a re-arm while still silent stops again at once); with
+  ``estop_required`` driving needs an e-stop message first.  Once heard, the
+  publisher stays expected until ``estop_timeout`` is set to 0.
+* DBW: after drive_on turns on, :meth:`VehicleControllerCore.enable_events`
+  (re-)sends ``vehicle/enable`` every ``ENABLE_RETRY`` s until the DBW reports
+  ``dbw_enabled`` true, for ``ENABLE_WAIT`` s at most (``vehicle/enable`` is not
+  latched, so an enable sent before the DBW subscribed is lost).  Once the DBW
+  has reported enabled, a report of false (driver override, DBW timeout) is
+  DBW_DISENGAGED; a SteeringReport with ``override`` or a fault flag while armed
+  is DRIVER_OVERRIDE / DBW_FAULT.  These command speed 0 with ``enable`` false
+  (pedals, shifting and steering released to the driver) and are never
+  re-enabled here: the operator re-arms with drive_on.
+* HELD and ONE_LINE estimates steer like TWO_LINES.  An estimate whose capture
+  stamp is older than the last one used is dropped (counted in
   :attr:`VehicleControllerCore.dropped_out_of_order`).
 """
 from __future__ import annotations
 
+import collections
 import enum
 import math
 from dataclasses import dataclass
-from typing import Any, List, Optional, Tuple
+from typing import Any, Deque, Dict, List, Optional, Sequence, Tuple
 
 from lane_following.control.law import (
     ControlInputError,
@@ -72,6 +121,20 @@ MODES = ("dbw", "twist")
 # Float noise in timer stamps must not skip a heartbeat.
 _TIME_EPS = 1e-9  # s
 
+ENABLE_WAIT = 10.0  # s: how long an enable is retried until the DBW reports enabled
+ENABLE_RETRY = 0.5  # s: between two enables while waiting
+
+# Plausible detector input sizes: the preprocessor's crop of a camera frame.
+MIN_IMAGE_PX = 16  # px, each side
+MAX_IMAGE_PX = 8192  # px, each side
+# LaneCenter.midx is float32 width / 2; a detector using (width - 1) / 2 is still consistent.
+MIDX_TOLERANCE_PX = 1.0  # px
+# The most line segments a LaneCenter may report (the detectors report at most 2).
+MAX_LINES = 16
+
+# Mirrors of msg/SteeringReport.msg's fault flags (checked against the .msg by test/unit/test_controller.py).
+STEERING_REPORT_FAULTS = ("fault_wdc", "fault_bus1", "fault_bus2", "fault_calibration", "fault_power")
+
 
 class SafetyReason(enum.Enum):
     """Why the last command is what it is; anything but OK commands speed 0."""
@@ -83,19 +146,62 @@ class SafetyReason(enum.Enum):
     NO_LINES_TIMEOUT = "no_lines_timeout"
     INVALID_INPUT = "invalid_input"
     ESTOP = "estop"
+    ESTOP_SILENT = "estop_silent"
+    DBW_DISENGAGED = "dbw_disengaged"
+    DRIVER_OVERRIDE = "driver_override"
+    DBW_FAULT = "dbw_fault"
     INTERNAL_ERROR = "internal_error"
 
 
-# Reasons that stop the vehicle because something went wrong (latched when fault_latch is set).
+# Reasons that stop the vehicle because the input or the core went wrong (latched when fault_latch is set).
 FAULTS = frozenset([SafetyReason.STALE, SafetyReason.NO_LINES_TIMEOUT, SafetyReason.INVALID_INPUT,
                     SafetyReason.INTERNAL_ERROR])
+# Reasons that hand the vehicle back to the driver: the command releases the pedals and the steering.
+DBW_REASONS = frozenset([SafetyReason.DBW_DISENGAGED, SafetyReason.DRIVER_OVERRIDE, SafetyReason.DBW_FAULT])
+
+
+class InputFault(enum.Enum):
+    """The named reason an estimate was rejected (INVALID_INPUT)."""
+
+    STATUS = "status"  # not a LaneStatus value
+    NOT_FINITE = "not_finite"  # NaN / inf / not a number in a field or the stamp
+    IMAGE_SIZE = "image_size"  # width or height outside [MIN_IMAGE_PX, MAX_IMAGE_PX]
+    IMAGE_SIZE_CHANGED = "image_size_changed"  # differs from the first estimate since re-arm
+    MIDX = "midx"  # midx inconsistent with width
+    CX_RANGE = "cx_range"  # |cx - midx| / midx above max_lane_offset
+    CY_RANGE = "cy_range"  # cy outside the image rows
+    CONFIDENCE = "confidence"  # outside [0, 1]
+    LINE_COUNT = "line_count"  # inconsistent with the lines sent or the status
+    STAMP_FUTURE = "stamp_future"  # captured more than stale_timeout after now
 
 
 class Event(enum.Enum):
-    """A drive_on transition: publish ``std_msgs/Empty`` on ``vehicle/enable`` or ``vehicle/disable``."""
+    """Something for the node to publish: ``std_msgs/Empty`` on ``vehicle/enable`` or ``vehicle/disable``.
+
+    :meth:`VehicleControllerCore.set_config` returns ENABLE when drive_on turns on (a caller whose enable
+    cannot be lost, such as the lock-step simulator, enables at once; a ROS node publishes the ENABLEs of
+    :meth:`VehicleControllerCore.enable_events` instead, which retries) and DISABLE when it turns off.
+    """
 
     ENABLE = "enable"
     DISABLE = "disable"
+
+
+class EnableState(enum.Enum):
+    """Progress of the enable request made by the last drive_on."""
+
+    IDLE = "idle"  # drive_on is off
+    PENDING = "pending"  # (re-)sending vehicle/enable until the DBW reports enabled
+    CONFIRMED = "confirmed"  # the DBW reported enabled since the last drive_on
+    GAVE_UP = "gave_up"  # no report within ENABLE_WAIT s
+
+
+class _Rejected(ControlInputError):
+    """An estimate failed a plausibility check."""
+
+    def __init__(self, fault: InputFault, message: str) -> None:
+        super().__init__(message)
+        self.fault = fault
 
 
 @dataclass(frozen=True)
@@ -103,7 +209,8 @@ class VehicleControllerConfig(ConfigBase):
     """Mirror of ``cfg/VehicleController.cfg`` (units and meaning: see the cfg descriptions).
 
     Raises:
-        ConfigError: a value outside its cfg range, an unknown ``mode``, or ``speed > speed_limit``.
+        ConfigError: a value outside its cfg range, an unknown ``mode``, ``speed > speed_limit``, or
+            ``estop_required`` without an ``estop_timeout``.
     """
 
     CFG = "VehicleController"
@@ -117,8 +224,9 @@ class VehicleControllerConfig(ConfigBase):
     accel_limit: float = cfg_field(0.5, 0.1, 3.0)  # m/s^2
     decel_limit: float = cfg_field(1.0, 0.1, 5.0)  # m/s^2
     stop_decel: float = cfg_field(3.0, 0.1, 5.0)  # m/s^2
+    stop_jerk: float = cfg_field(8.0, 1.0, 50.0)  # m/s^3
     # steering
-    sensitivity: float = cfg_field(1.0, 0.0, 5.0)  # unitless
+    sensitivity: float = cfg_field(1.0, 0.05, 5.0)  # unitless
     steering_ratio: float = cfg_field(16.2, 1.0, 30.0)  # unitless
     max_road_wheel_angle_deg: float = cfg_field(37.0, 0.0, 60.0)  # deg
     steering_wheel_velocity_deg: float = cfg_field(300.0, 1.0, 1000.0)  # deg/s
@@ -126,11 +234,17 @@ class VehicleControllerConfig(ConfigBase):
     wheelbase: float = cfg_field(1.75, 0.1, 10.0)  # m
     yaw_rate_gain: float = cfg_field(1.0, 0.0, 5.0)  # unitless
     # safety
-    stale_timeout: float = cfg_field(0.15, 0.01, 5.0)  # s
-    no_lines_timeout: float = cfg_field(1.0, 0.0, 10.0)  # s
-    heartbeat_period: float = cfg_field(0.02, 0.005, 0.1)  # s
+    stale_timeout: float = cfg_field(0.15, 0.02, 0.5)  # s
+    no_lines_timeout: float = cfg_field(1.0, 0.0, 3.0)  # s
+    good_window_s: float = cfg_field(0.5, 0.05, 3.0)  # s
+    min_good_share: float = cfg_field(0.6, 0.1, 1.0)  # unitless
+    min_confidence: float = cfg_field(0.1, 0.01, 1.0)  # unitless
+    max_lane_offset: float = cfg_field(2.0, 0.5, 5.0)  # unitless, |cx - midx| / midx
+    heartbeat_period: float = cfg_field(0.02, 0.005, 0.05)  # s
+    estop_timeout: float = cfg_field(0.0, 0.0, 2.0)  # s, 0 = off
+    estop_required: bool = cfg_field(False)
     estop_latch: bool = cfg_field(True)
-    fault_latch: bool = cfg_field(False)
+    fault_latch: bool = cfg_field(True)
 
     def check(self) -> None:
         if self.mode not in MODES:
@@ -138,6 +252,8 @@ class VehicleControllerConfig(ConfigBase):
         if self.speed > self.speed_limit:
             raise ConfigError("VehicleControllerConfig.speed=%r m/s exceeds speed_limit=%r m/s"
                               % (self.speed, self.speed_limit))
+        if self.estop_required and self.estop_timeout <= 0.0:
+            raise ConfigError("VehicleControllerConfig.estop_required needs estop_timeout > 0 s")
 
     @property
     def max_road_wheel_angle_rad(self) -> float:
@@ -169,10 +285,14 @@ class Command:
         steering_wheel_velocity_radps: the DBW's steering wheel velocity limit (rad/s).
         yaw_rate_radps: bicycle-model yaw rate (rad/s, > 0 left) for ``Twist.angular.z``.
         linear_accel_mps2, linear_decel_mps2: UlcCmd limits (m/s^2); the decel is ``stop_decel`` unless OK.
-        enable: drive_on as announced (``SteeringCmd.enable``, ``UlcCmd.enable_pedals`` / shifting).
+        enable: ``SteeringCmd.enable`` and ``UlcCmd.enable_pedals`` / shifting: drive_on, false once the DBW
+            handed the car back to the driver.
         reason: the safety state.
         new_reason: true on the first command with this reason (log it once).
         detail: human-readable cause of a non-OK reason.
+        jerk_limit_mps3: UlcCmd ``jerk_limit_brake`` and ``jerk_limit_throttle`` (m/s^3): ``stop_jerk`` on a
+            stop, 0 (the ULC's default) while driving.
+        input_fault: the plausibility check an INVALID_INPUT estimate failed, else None.
     """
 
     now: float
@@ -189,6 +309,8 @@ class Command:
     reason: SafetyReason
     new_reason: bool
     detail: str = ""
+    jerk_limit_mps3: float = 0.0
+    input_fault: Optional[InputFault] = None
 
     @property
     def ok(self) -> bool:
@@ -201,11 +323,51 @@ class Command:
 
     def ulc_cmd(self) -> UlcCmdFields:
         """``UlcCmd`` field values (SPEED_MODE, ``linear_velocity = speed_mps``)."""
-        return ulc_cmd_fields(self.speed_mps, self.enable, self.linear_accel_mps2, self.linear_decel_mps2)
+        return ulc_cmd_fields(self.speed_mps, self.enable, self.linear_accel_mps2, self.linear_decel_mps2,
+                              self.jerk_limit_mps3, self.jerk_limit_mps3)
 
     def twist(self) -> TwistFields:
         """``Twist`` field values for ``cmd_vel``."""
         return twist_fields(self.speed_mps, self.yaw_rate_radps)
+
+
+@dataclass(frozen=True)
+class ControllerStatus:
+    """The safety state for a status topic or a dashboard (:meth:`VehicleControllerCore.status`).
+
+    Attributes:
+        reason: the last command's reason (None before the first command); ``detail`` its cause.
+        input_fault: the failed plausibility check of the last INVALID_INPUT, else None.
+        armed: drive_on; ``enable``: the last command's enable flag; ``speed_mps`` its speed.
+        enable_state: progress of the enable request; ``dbw_enabled``: the DBW's last report (None: none
+            since drive_on).
+        good_share: share of good frames over the last ``good_window_s`` (None: no frames).
+        blind_s: how long the current blind period has lasted (s, None: not blind).
+        dropped_out_of_order: estimates dropped because an older one came after a newer one.
+    """
+
+    now: float
+    reason: Optional[SafetyReason]
+    detail: str
+    input_fault: Optional[InputFault]
+    armed: bool
+    enable: bool
+    speed_mps: float
+    enable_state: EnableState
+    dbw_enabled: Optional[bool]
+    estop_latched: bool
+    good_share: Optional[float]
+    blind_s: Optional[float]
+    dropped_out_of_order: int
+
+    def as_dict(self) -> Dict[str, Any]:
+        """Plain values (enums as their names) for JSON."""
+        return {"now": self.now, "reason": None if self.reason is None else self.reason.name,
+                "detail": self.detail, "input_fault": None if self.input_fault is None else self.input_fault.name,
+                "armed": self.armed, "enable": self.enable, "speed_mps": self.speed_mps,
+                "enable_state": self.enable_state.name, "dbw_enabled": self.dbw_enabled,
+                "estop_latched": self.estop_latched, "good_share": self.good_share, "blind_s": self.blind_s,
+                "dropped_out_of_order": self.dropped_out_of_order}
 
 
 def _is_finite(value: Any) -> bool:
@@ -215,18 +377,24 @@ def _is_finite(value: Any) -> bool:
         return False
 
 
+def _require(ok: bool, fault: InputFault, message: str) -> None:
+    if not ok:
+        raise _Rejected(fault, message)
+
+
 class VehicleControllerCore:
     """The fail-safe lane-following controller (see the module docstring for the behaviour).
 
     Args:
         config: initial parameters; its ``drive_on`` arms the controller at once
-            (:meth:`initial_events` then returns ``[Event.ENABLE]`` for the node to publish).
+            (:meth:`initial_events` then returns ``[Event.ENABLE]`` for the caller to act on).
 
-    State kept between calls: the latest estimate's stamps and status, the
-    steering target and the angle last sent, the no-lines start, the e-stop and
-    fault latches, the time, reason and counter of the last command.
-    :meth:`reset` forgets the input and timing (use it when the clock jumps back,
-    e.g. a bag restarts) but keeps drive_on and the latches.
+    State kept between calls: the latest accepted estimate's stamps and status, the
+    good-frame window and blind period, the expected image size, the steering target
+    and the angle last sent, the e-stop, DBW and fault latches, the enable request,
+    the time, reason and counter of the last command.  :meth:`reset` forgets the
+    input and timing (use it when the clock jumps back, e.g. a bag restarts) but
+    keeps drive_on and the latches; a re-arm (drive_on off -> on) clears both.
     """
 
     def __init__(self, config: Optional[VehicleControllerConfig] = None) -> None:
@@ -236,23 +404,36 @@ class VehicleControllerCore:
         self._armed = bool(config.drive_on)
         self._estop_input = False
         self._estop_latched = False
-        self._fault_latched = None  # type: Optional[Tuple[SafetyReason, str]]
+        self._estop_heard_at = None  # type: Optional[float]
+        self._estop_silent = None  # type: Optional[str]
+        self._fault_latched = None  # type: Optional[Tuple[SafetyReason, str, Optional[InputFault]]]
+        self._dbw_fault = None  # type: Optional[Tuple[SafetyReason, str]]
+        self._dbw_enabled = None  # type: Optional[bool]
+        self._enable_state = EnableState.PENDING if self._armed else EnableState.IDLE
+        self._enable_started = None  # type: Optional[float]
+        self._enable_sent_at = None  # type: Optional[float]
         self._seq = 0
+        self._last_command = None  # type: Optional[Command]
+        self.dropped_out_of_order = 0
         self.reset()
 
     def reset(self) -> None:
         """Forget the input, the steering state and the command timing; keep drive_on and the latches."""
-        self._have_input = False
-        self._last_stamp = None  # type: Optional[float]
-        self._last_receive = None  # type: Optional[float]
-        self._input_stale_flag = False
-        self._input_error = None  # type: Optional[str]
-        self._no_lines_since = None  # type: Optional[float]
+        self._clear_input()
         self._target = 0.0  # rad, road wheel, unclamped
         self._angle = 0.0  # rad, road wheel, last sent
         self._last_sent = None  # type: Optional[float]
         self._last_reason = None  # type: Optional[SafetyReason]
-        self.dropped_out_of_order = 0
+
+    def _clear_input(self) -> None:
+        self._have_input = False
+        self._last_stamp = None  # type: Optional[float]
+        self._last_receive = None  # type: Optional[float]
+        self._input_stale_flag = False
+        self._input_error = None  # type: Optional[Tuple[InputFault, str]]
+        self._image_size = None  # type: Optional[Tuple[int, int]]
+        self._window: Deque[Tuple[float, bool]] = collections.deque()  # (capture stamp, good)
+        self._blind_since = None  # type: Optional[float]
 
     # ------------------------------------------------------------------ properties
 
@@ -270,6 +451,10 @@ class VehicleControllerCore:
         return self._estop_latched
 
     @property
+    def enable_state(self) -> EnableState:
+        return self._enable_state
+
+    @property
     def timer_period(self) -> float:
         """Period (s) at which the node must call :meth:`on_timer`: ``heartbeat_period / 2``.
 
@@ -283,7 +468,25 @@ class VehicleControllerCore:
     def last_reason(self) -> Optional[SafetyReason]:
         return self._last_reason
 
-    # ------------------------------------------------------------------ inputs
+    def good_share(self) -> Optional[float]:
+        """Share of good frames among those captured within ``good_window_s`` of the newest (None: none)."""
+        if not self._window:
+            return None
+        return sum(1 for _, good in self._window if good) / float(len(self._window))
+
+    def status(self, now: float) -> ControllerStatus:
+        """The safety state after the last command (for a status topic)."""
+        c = self._last_command
+        blind = None if self._blind_since is None or not _is_finite(now) else max(0.0, now - self._blind_since)
+        return ControllerStatus(now=float(now) if _is_finite(now) else float("nan"),
+                                reason=None if c is None else c.reason, detail="" if c is None else c.detail,
+                                input_fault=None if c is None else c.input_fault, armed=self._armed,
+                                enable=False if c is None else c.enable, speed_mps=0.0 if c is None else c.speed_mps,
+                                enable_state=self._enable_state, dbw_enabled=self._dbw_enabled,
+                                estop_latched=self._estop_latched, good_share=self.good_share(), blind_s=blind,
+                                dropped_out_of_order=self.dropped_out_of_order)
+
+    # ------------------------------------------------------------------ configuration and DBW
 
     def initial_events(self) -> List[Event]:
         """``[Event.ENABLE]`` when the constructor's config had drive_on set, else ``[]``."""
@@ -293,9 +496,10 @@ class VehicleControllerCore:
         """Swap in a new (already validated) config.
 
         Returns:
-            ``[Event.ENABLE]`` when drive_on turns true, ``[Event.DISABLE]`` when it
-            turns false, else ``[]``.  Turning drive_on on again clears a fault
-            latch and a latched e-stop whose input has been released.
+            ``[Event.ENABLE]`` when drive_on turns true (the re-arm: every latch
+            whose cause is gone is cleared and the input history forgotten; the
+            enable request starts, see :meth:`enable_events`), ``[Event.DISABLE]``
+            when it turns false, else ``[]``.
 
         Raises:
             TypeError: ``config`` is not a :class:`VehicleControllerConfig`.
@@ -306,19 +510,105 @@ class VehicleControllerCore:
             events.append(Event.ENABLE)
             self._armed = True
             self._fault_latched = None
+            self._dbw_fault = None
+            self._estop_silent = None
             if not self._estop_input:
                 self._estop_latched = False
+            self._clear_input()
+            self._dbw_enabled = None  # wait for a fresh report of this enable
+            self._enable_state = EnableState.PENDING
+            self._enable_started = None
+            self._enable_sent_at = None
         elif not config.drive_on and self._armed:
             events.append(Event.DISABLE)
             self._armed = False
             self._fault_latched = None
+            self._enable_state = EnableState.IDLE
         if not config.estop_latch and not self._estop_input:
             self._estop_latched = False
+        if config.estop_timeout <= 0.0:
+            self._estop_heard_at = None  # the operator switched the liveness check off
+            self._estop_silent = None
         self._config = config
         return events
 
+    def enable_events(self, now: float, connected: bool = True) -> List[Event]:
+        """The enables to publish now while an enable request is pending (call it from the timer).
+
+        Args:
+            now: the current time (s).
+            connected: whether ``vehicle/enable`` has a subscriber (a message sent to nobody is lost).
+
+        Returns:
+            ``[Event.ENABLE]`` at the first call after drive_on (when connected) and every
+            ``ENABLE_RETRY`` s after, until the DBW reports enabled or ``ENABLE_WAIT`` s have
+            passed (:attr:`enable_state` becomes CONFIRMED or GAVE_UP); else ``[]``.
+        """
+        if self._enable_state is not EnableState.PENDING or not _is_finite(now):
+            return []
+        now = float(now)
+        if self._dbw_enabled:
+            self._enable_state = EnableState.CONFIRMED
+            return []
+        if self._enable_started is None or now < self._enable_started:
+            self._enable_started = now
+        if now - self._enable_started > ENABLE_WAIT:
+            self._enable_state = EnableState.GAVE_UP
+            return []
+        if connected and (self._enable_sent_at is None or not 0.0 <= now - self._enable_sent_at < ENABLE_RETRY):
+            self._enable_sent_at = now
+            return [Event.ENABLE]
+        return []
+
+    def on_dbw_enabled(self, enabled: bool, now: float) -> Command:
+        """``vehicle/dbw_enabled``: returns the command to send at once.
+
+        true confirms the enable; false after a confirmation since the last drive_on is
+        DBW_DISENGAGED (driver override or DBW timeout) until re-arm.
+        """
+        try:
+            enabled = bool(enabled)
+            self._dbw_enabled = enabled
+            if enabled and self._armed and self._enable_state in (EnableState.PENDING, EnableState.GAVE_UP):
+                self._enable_state = EnableState.CONFIRMED
+            elif not enabled and self._armed and self._enable_state is EnableState.CONFIRMED:
+                if self._dbw_fault is None:
+                    self._dbw_fault = (SafetyReason.DBW_DISENGAGED,
+                                       "the DBW reported disabled (driver override or command timeout); "
+                                       "switch drive_on off and on again to re-arm")
+            return self._emit_checked(now)
+        except Exception as exc:  # noqa: BLE001 - any failure must end in a stop command
+            return self._internal_error(now, exc)
+
+    def on_steering_report(self, override: bool, faults: Sequence[str], now: float) -> Command:
+        """``vehicle/steering_report``: returns the command to send at once.
+
+        Args:
+            override: ``SteeringReport.override`` (the driver turned the wheel).
+            faults: the names of the ``fault_*`` flags that are set (see ``STEERING_REPORT_FAULTS``).
+            now: the current time (s).
+
+        While armed, an override is DRIVER_OVERRIDE and any fault DBW_FAULT, until re-arm.
+        """
+        try:
+            faults = tuple(str(f) for f in faults)
+            if self._armed and self._dbw_fault is None:
+                if override:
+                    self._dbw_fault = (SafetyReason.DRIVER_OVERRIDE,
+                                       "SteeringReport.override: the driver took over; switch drive_on off and on "
+                                       "again to re-arm")
+                elif faults:
+                    self._dbw_fault = (SafetyReason.DBW_FAULT,
+                                       "SteeringReport %s; switch drive_on off and on again to re-arm"
+                                       % ", ".join(faults))
+            return self._emit_checked(now)
+        except Exception as exc:  # noqa: BLE001 - any failure must end in a stop command
+            return self._internal_error(now, exc)
+
+    # ------------------------------------------------------------------ inputs
+
     def set_estop(self, active: bool, now: float) -> Command:
-        """Set the e-stop input; returns the command to send at once.
+        """Set the e-stop input (each message also proves the e-stop publisher alive); returns the command.
 
         With ``estop_latch`` the stop stays after ``active`` turns false, until
         drive_on is switched off and on again.  An e-stop commands speed 0 with the
@@ -331,22 +621,26 @@ class VehicleControllerCore:
                 self._estop_latched = True
             if not self._estop_input and not self._config.estop_latch:
                 self._estop_latched = False
-            if not _is_finite(now):
-                return self._safe_command(now, SafetyReason.INVALID_INPUT, "now=%r is not finite" % (now,))
-            return self._emit(float(now))
+            if _is_finite(now) and self._config.estop_timeout > 0.0:
+                self._estop_heard_at = float(now)
+            return self._emit_checked(now)
         except Exception as exc:  # noqa: BLE001 - any failure must end in a stop command
             return self._internal_error(now, exc)
 
-    def on_lane_center(self, estimate: Any, stamp: float, now: float, stale: bool = False) -> Command:
+    def on_lane_center(self, estimate: Any, stamp: float, now: float, stale: bool = False,
+                       midx: Optional[float] = None, line_count: Optional[int] = None) -> Command:
         """A new lane-centre estimate: returns the command to send at once.
 
         Args:
-            estimate: a :class:`~lane_following.detectors.base.LaneEstimate` (or
-                anything with ``status``, ``cx``, ``cy``, ``width``, ``height``; a
-                ``stale`` attribute, when present and true, marks it stale).
+            estimate: a :class:`~lane_following.lane.LaneEstimate` (or anything with
+                ``status``, ``cx``, ``cy``, ``width``, ``height``, optionally
+                ``confidence`` and ``lines``; a ``stale`` attribute, when present and
+                true, marks it stale).
             stamp: its capture time (s), e.g. ``LaneCenter.header.stamp``.
             now: the current time (s).
             stale: the detector flagged the estimate stale (``LaneCenter.stale``).
+            midx: the message's image centre x (px), checked against ``width / 2``.
+            line_count: the message's ``line_count``, checked against the lines and the status.
 
         Returns:
             the command; never raises (an exception gives INTERNAL_ERROR, speed 0).
@@ -356,12 +650,15 @@ class VehicleControllerCore:
                 return self._safe_command(now, SafetyReason.INVALID_INPUT, "now=%r is not finite" % (now,))
             now = float(now)
             try:
-                if not _is_finite(stamp):
-                    raise ControlInputError("stamp=%r is not finite" % (stamp,))
-                status, target = self._parse(estimate)
-            except ControlInputError as exc:
+                _require(_is_finite(stamp), InputFault.NOT_FINITE, "stamp=%r is not finite" % (stamp,))
+                ahead = float(stamp) - now
+                _require(ahead <= self._config.stale_timeout, InputFault.STAMP_FUTURE,
+                         "lane centre stamped %.3f s in the future (more than stale_timeout %.3f s): clocks "
+                         "disagree; the estimate is ignored" % (ahead, self._config.stale_timeout))
+                status, target, good = self._parse(estimate, midx, line_count)
+            except _Rejected as exc:
                 self._have_input = True
-                self._input_error = str(exc)
+                self._input_error = (exc.fault, "%s: %s" % (exc.fault.value, exc))
                 self._last_receive = now
                 return self._emit(now)
             stamp = float(stamp)
@@ -375,11 +672,8 @@ class VehicleControllerCore:
             self._last_receive = now
             self._input_stale_flag = bool(stale) or bool(getattr(estimate, "stale", False))
             if not self._input_stale_flag:
-                if status == LaneStatus.NO_LINES:
-                    if self._no_lines_since is None:
-                        self._no_lines_since = stamp
-                else:
-                    self._no_lines_since = None
+                self._record_frame(stamp, good)
+                if good:  # a blind frame (no centre, or a low confidence) holds the target
                     assert target is not None
                     self._target = target
             return self._emit(now)
@@ -410,81 +704,183 @@ class VehicleControllerCore:
 
     # ------------------------------------------------------------------ internals
 
-    def _parse(self, estimate: Any) -> Tuple[LaneStatus, Optional[float]]:
-        """Validate an estimate; return its status and the (unclamped) road-wheel target, None if NO_LINES."""
+    def _parse(self, estimate: Any, midx: Optional[float],
+               line_count: Optional[int]) -> Tuple[LaneStatus, Optional[float], bool]:
+        """Check an estimate; return its status, its (unclamped) road-wheel target (None if none) and
+        whether it is a good frame.
+
+        Raises:
+            _Rejected: a failed plausibility check (see the module docstring).
+        """
+        cfg = self._config
         try:
             status = LaneStatus(int(estimate.status))
-        except (AttributeError, TypeError, ValueError):
-            raise ControlInputError("unknown lane status %r" % (getattr(estimate, "status", None),)) from None
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            raise _Rejected(InputFault.STATUS,
+                            "unknown lane status %r" % (getattr(estimate, "status", None),)) from None
         width = getattr(estimate, "width", None)
         height = getattr(estimate, "height", None)
-        if not (_is_finite(width) and _is_finite(height)) or float(width) <= 0 or float(height) <= 0:
-            raise ControlInputError("image size must be positive, got width=%r height=%r px" % (width, height))
-        for name in ("confidence", "processing_ms"):
-            value = getattr(estimate, name, 0.0)
-            if not _is_finite(value):
-                raise ControlInputError("%s=%r is not finite" % (name, value))
-        for segment in getattr(estimate, "lines", ()) or ():
-            if not all(_is_finite(v) for v in segment):
-                raise ControlInputError("a lane line segment is not finite: %r" % (segment,))
+        _require(_is_finite(width) and _is_finite(height), InputFault.NOT_FINITE,
+                 "image size width=%r height=%r px is not a number" % (width, height))
+        w, h = float(width), float(height)
+        _require(MIN_IMAGE_PX <= w <= MAX_IMAGE_PX and MIN_IMAGE_PX <= h <= MAX_IMAGE_PX
+                 and w == int(w) and h == int(h), InputFault.IMAGE_SIZE,
+                 "image size %rx%r px is not a detector input (each side %d..%d px)"
+                 % (width, height, MIN_IMAGE_PX, MAX_IMAGE_PX))
+        size = (int(w), int(h))
+        _require(self._image_size is None or size == self._image_size, InputFault.IMAGE_SIZE_CHANGED,
+                 "image size %dx%d px differs from %dx%d px of the first estimate since drive_on (re-arm to "
+                 "accept the new size)" % (size + (self._image_size or (0, 0))))
+        if midx is not None:
+            _require(_is_finite(midx), InputFault.NOT_FINITE, "midx=%r is not finite" % (midx,))
+            _require(abs(float(midx) - w / 2.0) <= MIDX_TOLERANCE_PX, InputFault.MIDX,
+                     "midx=%r px is not width / 2 = %r px" % (midx, w / 2.0))
+        confidence = getattr(estimate, "confidence", 0.0)
+        _require(_is_finite(confidence), InputFault.NOT_FINITE, "confidence=%r is not finite" % (confidence,))
+        _require(0.0 <= float(confidence) <= 1.0, InputFault.CONFIDENCE,
+                 "confidence=%r is outside [0, 1]" % (confidence,))
+        processing_ms = getattr(estimate, "processing_ms", 0.0)
+        _require(_is_finite(processing_ms), InputFault.NOT_FINITE,
+                 "processing_ms=%r is not finite" % (processing_ms,))
+        n_lines = self._check_lines(getattr(estimate, "lines", ()) or ())
+        if line_count is not None:
+            _require(_is_finite(line_count) and int(line_count) == n_lines, InputFault.LINE_COUNT,
+                     "line_count=%r but %d line segments were sent" % (line_count, n_lines))
+        _require(n_lines <= MAX_LINES, InputFault.LINE_COUNT, "%d line segments (at most %d)" % (n_lines, MAX_LINES))
+        consistent = {LaneStatus.NO_LINES: n_lines == 0, LaneStatus.ONE_LINE: n_lines <= 1,
+                      LaneStatus.TWO_LINES: n_lines != 1, LaneStatus.HELD: True}[status]
+        _require(consistent, InputFault.LINE_COUNT, "%d line segments contradict status %s" % (n_lines, status.name))
         if status == LaneStatus.NO_LINES:
-            return status, None
-        if not (_is_finite(estimate.cx) and _is_finite(estimate.cy)):
-            raise ControlInputError("%s estimate with non-finite centre cx=%r cy=%r"
-                                    % (status.name, estimate.cx, estimate.cy))
-        midx = float(width) / 2.0
-        angle = lane_offset_angle(float(estimate.cx), float(estimate.cy), midx, float(height),
-                                  self._config.sensitivity)
-        return status, angle
+            self._image_size = size
+            return status, None, False
+        cx, cy = getattr(estimate, "cx", None), getattr(estimate, "cy", None)
+        _require(_is_finite(cx) and _is_finite(cy), InputFault.NOT_FINITE,
+                 "%s estimate with non-finite centre cx=%r cy=%r" % (status.name, cx, cy))
+        cx, cy = float(cx), float(cy)
+        _require(0.0 <= cy <= h, InputFault.CY_RANGE, "cy=%r px is outside the image rows [0, %r]" % (cy, h))
+        centre = w / 2.0
+        offset = abs(cx - centre) / centre
+        _require(offset <= cfg.max_lane_offset, InputFault.CX_RANGE,
+                 "cx=%r px is %.3g half-widths from the image centre (max_lane_offset %.2f)"
+                 % (cx, offset, cfg.max_lane_offset))
+        try:
+            angle = lane_offset_angle(cx, cy, centre, h, cfg.sensitivity)
+        except ControlInputError as exc:  # the checks above make this unreachable; keep a named reason anyway
+            raise _Rejected(InputFault.NOT_FINITE, str(exc)) from None
+        self._image_size = size
+        return status, angle, float(confidence) >= cfg.min_confidence
 
-    def _input_state(self, now: float) -> Tuple[SafetyReason, str]:
+    @staticmethod
+    def _check_lines(lines: Any) -> int:
+        n = 0
+        try:
+            for segment in lines:
+                _require(len(segment) == 4 and all(_is_finite(v) for v in segment), InputFault.NOT_FINITE,
+                         "a lane line segment is not 4 finite numbers: %r" % (segment,))
+                n += 1
+        except TypeError:
+            raise _Rejected(InputFault.LINE_COUNT, "lines is not a list of segments: %r" % (lines,)) from None
+        return n
+
+    def _record_frame(self, stamp: float, good: bool) -> None:
+        """Add a frame to the good-frame window and update the blind period."""
+        cfg = self._config
+        self._window.append((stamp, good))
+        while self._window and self._window[0][0] < stamp - cfg.good_window_s:
+            self._window.popleft()
+        if not good:
+            if self._blind_since is None:
+                self._blind_since = stamp
+            return
+        if self._blind_since is not None:
+            since = [g for t, g in self._window if t >= self._blind_since]
+            if since and sum(1 for g in since if g) >= cfg.min_good_share * len(since) - 1e-9:
+                self._blind_since = None
+
+    def _input_state(self, now: float) -> Tuple[SafetyReason, str, Optional[InputFault]]:
         """The reason the input alone gives (no drive_on / e-stop / latch)."""
         cfg = self._config
         if not self._have_input:
-            return SafetyReason.NO_INPUT_YET, "no lane centre received yet"
+            return SafetyReason.NO_INPUT_YET, "no lane centre received yet", None
         if self._input_error is not None:
-            return SafetyReason.INVALID_INPUT, self._input_error
+            fault, detail = self._input_error
+            return SafetyReason.INVALID_INPUT, detail, fault
         if self._input_stale_flag:
-            return SafetyReason.STALE, "the detector marked its estimate stale"
+            return SafetyReason.STALE, "the detector marked its estimate stale", None
         assert self._last_stamp is not None and self._last_receive is not None
         capture_age = now - self._last_stamp
         receive_age = now - self._last_receive
         if capture_age > cfg.stale_timeout:
             return SafetyReason.STALE, ("lane centre captured %.3f s ago (stale_timeout %.3f s)"
-                                        % (capture_age, cfg.stale_timeout))
+                                        % (capture_age, cfg.stale_timeout)), None
         if receive_age > cfg.stale_timeout:
             return SafetyReason.STALE, ("no lane centre received for %.3f s (stale_timeout %.3f s)"
-                                        % (receive_age, cfg.stale_timeout))
+                                        % (receive_age, cfg.stale_timeout)), None
         if -capture_age > cfg.stale_timeout or -receive_age > cfg.stale_timeout:
             return SafetyReason.INVALID_INPUT, ("lane centre stamp %.3f s in the future: clocks disagree or time "
-                                                "jumped back (reset the controller)" % max(-capture_age, -receive_age))
-        if self._no_lines_since is not None:
-            blind = now - self._no_lines_since
+                                                "jumped back (reset the controller)"
+                                                % max(-capture_age, -receive_age)), InputFault.STAMP_FUTURE
+        if self._blind_since is not None:
+            blind = now - self._blind_since
             if blind >= cfg.no_lines_timeout:
-                return SafetyReason.NO_LINES_TIMEOUT, ("no lane lines for %.3f s (no_lines_timeout %.3f s)"
-                                                       % (blind, cfg.no_lines_timeout))
-        return SafetyReason.OK, ""
+                share = self.good_share()
+                return SafetyReason.NO_LINES_TIMEOUT, (
+                    "no usable lane lines for %.3f s (no_lines_timeout %.3f s; good frames %.0f %% of the last "
+                    "%.2f s, min_good_share %.0f %%)" % (blind, cfg.no_lines_timeout, 100.0 * (share or 0.0),
+                                                        cfg.good_window_s, 100.0 * cfg.min_good_share)), None
+        return SafetyReason.OK, "", None
 
-    def _evaluate(self, now: float) -> Tuple[SafetyReason, str]:
+    def _estop_silence(self, now: float) -> Optional[str]:
+        """Why the e-stop liveness fails at ``now`` (None: alive or not checked)."""
+        cfg = self._config
+        if cfg.estop_timeout <= 0.0:
+            return None
+        if self._estop_heard_at is None:
+            return "no e-stop message heard yet (estop_required)" if cfg.estop_required else None
+        silence = now - self._estop_heard_at
+        # A clock that jumped back by more than the timeout cannot prove the publisher alive either.
+        if abs(silence) > cfg.estop_timeout:
+            return ("no e-stop message for %.3f s (estop_timeout %.3f s); switch drive_on off and on again once it "
+                    "is back" % (silence, cfg.estop_timeout))
+        return None
+
+    def _evaluate(self, now: float) -> Tuple[SafetyReason, str, Optional[InputFault]]:
         if self._estop_input:
-            return SafetyReason.ESTOP, "e-stop active"
+            return SafetyReason.ESTOP, "e-stop active", None
         if self._estop_latched:
-            return SafetyReason.ESTOP, "e-stop latched: switch drive_on off and on again to re-arm"
+            return SafetyReason.ESTOP, "e-stop latched: switch drive_on off and on again to re-arm", None
+        if self._armed:
+            if self._estop_silent is not None:
+                return SafetyReason.ESTOP_SILENT, "latched: " + self._estop_silent, None
+            silent = self._estop_silence(now)
+            if silent is not None:
+                return SafetyReason.ESTOP_SILENT, silent, None
         if not self._armed:
-            reason, detail = self._input_state(now)
+            reason, detail, fault = self._input_state(now)
             if reason is SafetyReason.OK:
-                return SafetyReason.DRIVE_OFF, "drive_on is false"
-            return SafetyReason.DRIVE_OFF, "drive_on is false (input: %s: %s)" % (reason.value, detail)
+                return SafetyReason.DRIVE_OFF, "drive_on is false", None
+            return SafetyReason.DRIVE_OFF, "drive_on is false (input: %s: %s)" % (reason.value, detail), fault
+        if self._dbw_fault is not None:
+            reason, detail = self._dbw_fault
+            return reason, detail, None
         if self._fault_latched is not None:
-            reason, detail = self._fault_latched
-            return reason, "latched (fault_latch): %s; switch drive_on off and on again" % detail
+            reason, detail, fault = self._fault_latched
+            return reason, "latched (fault_latch): %s; switch drive_on off and on again" % detail, fault
         return self._input_state(now)
+
+    def _emit_checked(self, now: Any) -> Command:
+        if not _is_finite(now):
+            return self._safe_command(now, SafetyReason.INVALID_INPUT, "now=%r is not finite" % (now,))
+        return self._emit(float(now))
 
     def _emit(self, now: float) -> Command:
         cfg = self._config
-        reason, detail = self._evaluate(now)
-        if reason in FAULTS and cfg.fault_latch and self._armed and self._fault_latched is None:
-            self._fault_latched = (reason, detail)
+        reason, detail, fault = self._evaluate(now)
+        if self._armed:
+            if reason in FAULTS and cfg.fault_latch and self._fault_latched is None:
+                self._fault_latched = (reason, detail, fault)
+            if reason is SafetyReason.ESTOP_SILENT and self._estop_silent is None and self._estop_heard_at is not None:
+                self._estop_silent = detail  # lost after it was heard (never heard, with estop_required: no latch)
         dt = 0.0 if self._last_sent is None else max(0.0, now - self._last_sent)
         limit = cfg.max_road_wheel_angle_rad
         if reason in (SafetyReason.OK, SafetyReason.DRIVE_OFF):
@@ -494,7 +890,8 @@ class VehicleControllerCore:
             angle = self._angle  # fail-safe: hold the steering
         # A limit lowered while holding applies at once.
         angle = clamp_road_wheel_angle(angle, limit)
-        speed = min(cfg.speed, cfg.speed_limit) if reason is SafetyReason.OK else 0.0
+        ok = reason is SafetyReason.OK
+        speed = min(cfg.speed, cfg.speed_limit) if ok else 0.0
         command = Command(
             now=now,
             seq=self._seq + 1,
@@ -505,11 +902,13 @@ class VehicleControllerCore:
             steering_wheel_velocity_radps=cfg.steering_wheel_velocity_radps,
             yaw_rate_radps=bicycle_yaw_rate(speed, angle, cfg.wheelbase, cfg.yaw_rate_gain),
             linear_accel_mps2=cfg.accel_limit,
-            linear_decel_mps2=cfg.decel_limit if reason is SafetyReason.OK else cfg.stop_decel,
-            enable=self._armed,
+            linear_decel_mps2=cfg.decel_limit if ok else cfg.stop_decel,
+            enable=self._armed and reason not in DBW_REASONS,
             reason=reason,
             new_reason=reason != self._last_reason,
             detail=detail,
+            jerk_limit_mps3=0.0 if ok else cfg.stop_jerk,
+            input_fault=fault if reason in (SafetyReason.INVALID_INPUT, SafetyReason.DRIVE_OFF) else None,
         )
         self._commit(command)
         return command
@@ -520,6 +919,7 @@ class VehicleControllerCore:
         if _is_finite(command.now):
             self._last_sent = float(command.now)
         self._last_reason = command.reason
+        self._last_command = command
 
     def _safe_command(self, now: Any, reason: SafetyReason, detail: str) -> Command:
         """Speed 0, steering held: built from plain arithmetic so that it cannot fail itself."""
@@ -535,14 +935,16 @@ class VehicleControllerCore:
                           steering_wheel_angle_rad=swa,
                           steering_wheel_velocity_radps=min(math.radians(cfg.steering_wheel_velocity_deg), 17.5),
                           yaw_rate_radps=0.0, linear_accel_mps2=cfg.accel_limit, linear_decel_mps2=cfg.stop_decel,
-                          enable=self._armed, reason=reason, new_reason=reason != self._last_reason, detail=detail)
+                          enable=self._armed and self._dbw_fault is None, reason=reason,
+                          new_reason=reason != self._last_reason, detail=detail, jerk_limit_mps3=cfg.stop_jerk)
         self._commit(command)
         return command
 
     def _internal_error(self, now: Any, exc: BaseException) -> Command:
+        detail = "%s: %s" % (type(exc).__name__, exc)
         if self._config.fault_latch and self._armed and self._fault_latched is None:
-            self._fault_latched = (SafetyReason.INTERNAL_ERROR, "%s: %s" % (type(exc).__name__, exc))
-        return self._safe_command(now, SafetyReason.INTERNAL_ERROR, "%s: %s" % (type(exc).__name__, exc))
+            self._fault_latched = (SafetyReason.INTERNAL_ERROR, detail, None)
+        return self._safe_command(now, SafetyReason.INTERNAL_ERROR, detail)
 
 
 def _check_config_type(config: Any) -> None:

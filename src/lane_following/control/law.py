@@ -266,13 +266,17 @@ def steering_cmd_fields(steering_wheel_angle: float, velocity: float, enable: bo
                              cmd_type=STEERING_CMD_ANGLE, enable=bool(enable), count=int(count) % 256)
 
 
-def ulc_cmd_fields(speed: float, enable: bool, linear_accel: float, linear_decel: float) -> UlcCmdFields:
+def ulc_cmd_fields(speed: float, enable: bool, linear_accel: float, linear_decel: float,
+                   jerk_limit_throttle: float = 0.0, jerk_limit_brake: float = 0.0) -> UlcCmdFields:
     """``UlcCmd`` in SPEED_MODE: ``linear_velocity = speed``; pedals and shifting (out of park) follow ``enable``.
 
     Args:
         speed: m/s, >= 0 (the controller never reverses).
         enable: sets ``enable_pedals``, ``enable_shifting`` and ``shift_from_park``.
         linear_accel, linear_decel: m/s^2, > 0.
+        jerk_limit_throttle, jerk_limit_brake: m/s^3, >= 0; 0 = the ULC's default.  As in Dataspeed's
+            ULC, the throttle limit bounds the rate at which the acceleration command rises (releasing the
+            brake at the end of a stop included), the brake limit the rate at which it falls.
     """
     speed = _finite("speed", speed)
     if speed < 0.0:
@@ -281,9 +285,14 @@ def ulc_cmd_fields(speed: float, enable: bool, linear_accel: float, linear_decel
     decel = _finite("linear_decel", linear_decel)
     if accel <= 0.0 or decel <= 0.0:
         raise ControlInputError("linear_accel and linear_decel must be > 0 m/s^2, got %r, %r" % (accel, decel))
+    jt = _finite("jerk_limit_throttle", jerk_limit_throttle)
+    jb = _finite("jerk_limit_brake", jerk_limit_brake)
+    if jt < 0.0 or jb < 0.0:
+        raise ControlInputError("jerk limits must be >= 0 m/s^3 (0 = ULC default), got %r, %r" % (jt, jb))
     on = bool(enable)
     return UlcCmdFields(enable_pedals=on, enable_steering=False, enable_shifting=on, shift_from_park=on,
                         linear_velocity=speed, linear_accel=accel, linear_decel=decel,
+                        jerk_limit_throttle=jt, jerk_limit_brake=jb,
                         steering_mode=ULC_YAW_RATE_MODE, pedals_mode=ULC_SPEED_MODE)
 
 

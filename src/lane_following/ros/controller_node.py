@@ -2,71 +2,95 @@
 
 Subscribes:
     lane/center (lane_following/LaneCenter)
-    ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``).
-    vehicle/dbw_enabled (std_msgs/Bool, latched by the DBW): confirms an enable; until then it is re-sent.
+    ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``); with
+        ``estop_timeout`` > 0 its publisher must repeat its state: silence stops the car until re-arm.
+    vehicle/dbw_enabled (std_msgs/Bool, latched by the DBW): confirms an enable (until then it is re-sent);
+        false afterwards (driver override, DBW timeout) stops commanding motion until re-arm.
+    vehicle/steering_report (SteeringReport): ``override`` or a ``fault_*`` flag while armed stops commanding
+        motion until re-arm.
 Publishes (mode dbw, Dataspeed-native, under the vehicle's namespace via launch remapping/ns):
     vehicle/steering_cmd (SteeringCmd, CMD_ANGLE), vehicle/ulc_cmd (UlcCmd, SPEED_MODE),
     vehicle/enable, vehicle/disable (std_msgs/Empty) when drive_on turns true / false.
 Publishes (mode twist):
     cmd_vel (geometry_msgs/Twist): linear.x = speed, angular.z = yaw rate (> 0 = left, REP 103).
+Publishes (both):
+    ~status (std_msgs/String): JSON of :class:`~lane_following.control.controller.ControllerStatus`
+        (reason, detail, input fault, enable state, good-frame share, ...) every STATUS_PERIOD s and at
+        every change of the safety reason.
 Parameters (cfg/VehicleController.cfg, dynamic_reconfigure): drive_on, mode, speed, speed_limit,
     sensitivity, steering_ratio, max_road_wheel_angle_deg, steering_wheel_velocity_deg, stale_timeout,
-    no_lines_timeout, heartbeat_period, ... ; ~use_dataspeed_msgs (bool): publish dbw_polaris_msgs /
+    no_lines_timeout, good_window_s, min_good_share, min_confidence, max_lane_offset, heartbeat_period,
+    estop_timeout, fault_latch, ... ; ~use_dataspeed_msgs (bool): publish dbw_polaris_msgs /
     dataspeed_ulc_msgs types instead of lane_following's md5-identical copies (when installed).
 
 A command goes out at once for each LaneCenter; a timer at half the heartbeat period re-sends the
 setpoint whenever nothing went out for a heartbeat, so the gap never exceeds ``heartbeat_period``
-(the DBW disengages after 100 ms without commands).  Any failure ends in a speed-0 command.
+(the DBW disengages after 100 ms without commands).  Any failure ends in a speed-0 command.  The
+fail-safe and enable logic live in :class:`~lane_following.control.controller.VehicleControllerCore`;
+this node only converts messages and logs each new reason once.
 """
 from __future__ import annotations
 
 import importlib
+import json
 import threading
 from typing import Any, Optional
 
 import rospy
 from geometry_msgs.msg import Twist
-from std_msgs.msg import Bool, Empty
+from std_msgs.msg import Bool, Empty, String
 
 from lane_following.cfg import VehicleControllerConfig as VehicleControllerCfgType
-from lane_following.control.controller import Command, Event, VehicleControllerConfig, VehicleControllerCore
+from lane_following.control.controller import (
+    ENABLE_WAIT,
+    STEERING_REPORT_FAULTS,
+    Command,
+    EnableState,
+    Event,
+    VehicleControllerConfig,
+    VehicleControllerCore,
+)
 from lane_following.msg import LaneCenter
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate
 
-ENABLE_WAIT = 10.0  # s: how long an enable is retried until the DBW reports enabled
-ENABLE_RETRY = 0.5  # s: between two enables while waiting
+STATUS_PERIOD = 0.5  # s: between two ~status messages when nothing changes
 
 
 def _message_types(use_dataspeed: bool) -> Any:
     if use_dataspeed:
         steering = importlib.import_module("dbw_polaris_msgs.msg").SteeringCmd
+        report = importlib.import_module("dbw_polaris_msgs.msg").SteeringReport
         ulc = importlib.import_module("dataspeed_ulc_msgs.msg").UlcCmd
     else:
         from lane_following.msg import SteeringCmd as steering  # noqa: N813
+        from lane_following.msg import SteeringReport as report  # noqa: N813
         from lane_following.msg import UlcCmd as ulc  # noqa: N813
-    return steering, ulc
+    return steering, report, ulc
 
 
 class VehicleControllerNode:
     def __init__(self) -> None:
         self.core: Optional[VehicleControllerCore] = None
         self._lock = threading.RLock()
-        self.SteeringCmd, self.UlcCmd = _message_types(bool(rospy.get_param("~use_dataspeed_msgs", False)))
+        self.SteeringCmd, steering_report, self.UlcCmd = _message_types(
+            bool(rospy.get_param("~use_dataspeed_msgs", False)))
         self.pub_steer = rospy.Publisher("vehicle/steering_cmd", self.SteeringCmd, queue_size=1)
         self.pub_ulc = rospy.Publisher("vehicle/ulc_cmd", self.UlcCmd, queue_size=1)
         self.pub_enable = rospy.Publisher("vehicle/enable", Empty, queue_size=1, latch=False)
         self.pub_disable = rospy.Publisher("vehicle/disable", Empty, queue_size=1, latch=False)
         self.pub_twist = rospy.Publisher("cmd_vel", Twist, queue_size=1)
+        self.pub_status = rospy.Publisher("~status", String, queue_size=5)
         self._timer: Any = None
-        self._enable_pending_until: Optional[float] = None
-        self._enable_sent_at = -1e9
-        self._dbw_enabled = False
         self._last_time: Optional[float] = None
-        self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config)
+        self._status_at: Optional[float] = None
+        self._enable_state: Optional[EnableState] = None
+        self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config,
+                                        node_params=("use_dataspeed_msgs",))
         rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
         rospy.Subscriber("~estop", Bool, self._on_estop, queue_size=1)
         rospy.Subscriber("vehicle/dbw_enabled", Bool, self._on_dbw_enabled, queue_size=1)
+        rospy.Subscriber("vehicle/steering_report", steering_report, self._on_steering_report, queue_size=1)
         rospy.on_shutdown(self._on_shutdown)
 
     # -- inputs --------------------------------------------------------------------------------
@@ -98,25 +122,40 @@ class VehicleControllerNode:
                 return
             now = self._now()
             try:
-                est = msg_to_estimate(msg)
-            except ValueError as exc:
-                rospy.logwarn_throttle(2.0, "vehicle_controller: bad LaneCenter: %s" % exc)
-                est = msg  # the core turns an unusable estimate into INVALID_INPUT (speed 0)
-            self._send(self.core.on_lane_center(est, stamp_to_sec(msg.header.stamp), now, stale=bool(msg.stale)))
+                est: Any = msg_to_estimate(msg)
+            except ValueError:
+                est = msg  # the core names what is wrong with it (INVALID_INPUT, speed 0; logged once)
+            self._send(self.core.on_lane_center(est, stamp_to_sec(msg.header.stamp), now, stale=bool(msg.stale),
+                                                midx=msg.midx, line_count=msg.line_count))
 
     def _on_estop(self, msg: Bool) -> None:
         with self._lock:
             if self.core is not None:
                 self._send(self.core.set_estop(bool(msg.data), self._now()))
 
+    def _on_dbw_enabled(self, msg: Bool) -> None:
+        with self._lock:
+            if self.core is not None:
+                self._send(self.core.on_dbw_enabled(bool(msg.data), self._now()))
+                self._log_enable_state()
+
+    def _on_steering_report(self, msg: Any) -> None:
+        with self._lock:
+            if self.core is not None:
+                faults = [name for name in STEERING_REPORT_FAULTS if getattr(msg, name, False)]
+                self._send(self.core.on_steering_report(bool(msg.override), faults, self._now()))
+
     def _on_timer(self, event: Any) -> None:
         with self._lock:
             if self.core is None:
                 return
-            self._flush_enable()
-            cmd = self.core.on_timer(self._now())
+            now = self._now()
+            self._flush_enable(now)
+            cmd = self.core.on_timer(now)
             if cmd is not None:
                 self._send(cmd)
+            if self._status_at is None or not 0.0 <= now - self._status_at < STATUS_PERIOD:
+                self._publish_status(now)
 
     def _on_timer_error(self, exc: BaseException) -> None:
         self._send_stop("timer error: %s" % exc)
@@ -128,50 +167,43 @@ class VehicleControllerNode:
     def _publish_events(self, events: Any) -> None:
         for ev in events:
             if ev is Event.ENABLE:
-                # Not latched (a DBW node restarting must not re-engage by itself), so an enable made before
-                # the DBW subscribed waits for it, for ENABLE_WAIT s at most.
-                self._enable_pending_until = rospy.get_time() + ENABLE_WAIT
-                self._enable_sent_at = -1e9
-                self._dbw_enabled = False  # wait for a fresh report of this enable
-                self._flush_enable()
+                # The core retries the (unlatched) enable until the DBW reports enabled: see enable_events.
+                self._flush_enable(self._now())
             elif ev is Event.DISABLE:
-                self._enable_pending_until = None
                 rospy.loginfo("vehicle_controller: drive_on off -> disable")
                 self.pub_disable.publish(Empty())
+        self._log_enable_state()
 
-    def _flush_enable(self) -> None:
-        """Send the pending enable, again every ENABLE_RETRY s, until the DBW reports itself enabled.
+    def _flush_enable(self, now: float) -> None:
+        """Publish the enables the core asks for (vehicle/enable is not latched: sent only when connected)."""
+        assert self.core is not None
+        for ev in self.core.enable_events(now, self.pub_enable.get_num_connections() > 0):
+            if ev is Event.ENABLE:
+                rospy.loginfo("vehicle_controller: drive_on -> enable")
+                self.pub_enable.publish(Empty())
+        self._log_enable_state()
 
-        ``vehicle/enable`` is not latched (a restarting DBW must not engage by itself), so an enable sent
-        before the DBW subscribed is lost; a recorder subscribing first makes the publisher look connected.
-        Once the DBW has reported enabled, a later disengagement (driver override, timeout) is never undone
-        here: the driver re-arms with drive_on.
-        """
-        until = self._enable_pending_until
-        if until is None:
+    def _log_enable_state(self) -> None:
+        state = None if self.core is None else self.core.enable_state
+        if state is self._enable_state:
             return
-        now = rospy.get_time()
-        if self._dbw_enabled:
-            self._enable_pending_until = None
+        self._enable_state = state
+        if state is EnableState.CONFIRMED:
             rospy.loginfo("vehicle_controller: DBW reports enabled")
-            return
-        if now > until:
-            rospy.logwarn("vehicle_controller: the DBW did not report enabled within %.0f s of drive_on", ENABLE_WAIT)
-            self._enable_pending_until = None
-            return
-        if self.pub_enable.get_num_connections() > 0 and now - self._enable_sent_at >= ENABLE_RETRY:
-            rospy.loginfo("vehicle_controller: drive_on -> enable")
-            self.pub_enable.publish(Empty())
-            self._enable_sent_at = now
+        elif state is EnableState.GAVE_UP:
+            rospy.logwarn("vehicle_controller: the DBW did not report enabled within %.0f s of drive_on; "
+                          "still commanding", ENABLE_WAIT)
 
-    def _on_dbw_enabled(self, msg: Bool) -> None:
-        with self._lock:
-            self._dbw_enabled = bool(msg.data)
+    def _publish_status(self, now: float) -> None:
+        assert self.core is not None
+        self._status_at = now
+        self.pub_status.publish(String(data=json.dumps(self.core.status(now).as_dict(), sort_keys=True)))
 
     def _send(self, cmd: Command) -> None:
         if cmd.new_reason:
             log = rospy.loginfo if cmd.ok else rospy.logwarn
             log("vehicle_controller: %s%s", cmd.reason.name, (": " + cmd.detail) if cmd.detail else "")
+            self._publish_status(cmd.now if cmd.now == cmd.now else rospy.get_time())
         if cmd.mode == "twist":
             t = cmd.twist()
             tw = Twist()
@@ -189,6 +221,9 @@ class VehicleControllerNode:
         ulc.linear_velocity = 0.0
         ulc.enable_pedals = True
         ulc.pedals_mode = self.UlcCmd.SPEED_MODE
+        if self.core is not None:
+            ulc.linear_decel = self.core.config.stop_decel
+            ulc.jerk_limit_brake = ulc.jerk_limit_throttle = self.core.config.stop_jerk
         self.pub_ulc.publish(ulc)
         self.pub_twist.publish(Twist())
 
