@@ -7,18 +7,29 @@ Publishes:
     camera_info (sensor_msgs/CameraInfo): pinhole K from ``focal_px``, principal point at the centre.
 
 Parameters (cfg/Camera.cfg, dynamic_reconfigure): source, loop, rate_hz, frame_id, focal_px,
-    device_width, device_height.  Changing ``source``, ``loop`` or the device size reopens the source.
+    device_width, device_height; the device controls auto_exposure, exposure, gain, auto_white_balance,
+    white_balance_k (-1 = leave as is).  Changing ``source``, ``loop`` or the device size reopens the source;
+    a changed control is sent to the open device at once.  A control the device refuses is logged once
+    (per value).
+
+A missing or lost source is retried with exponential back-off (``capture.RETRY_INITIAL_S`` = 0.5 s doubling
+to ``capture.RETRY_MAX_S`` = 5 s); the node says once what it is waiting for, and once when it is back.
+OpenCV's own log is set to errors only: its V4L2 backend prints three warnings per failed open, which the
+node's single message replaces.
 """
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any, Iterator, Optional
 
+import cv2
 import numpy as np
 import rospy
 from sensor_msgs.msg import CameraInfo, Image
 
-from lane_following.capture import CameraConfig, CaptureError, camera_matrix, open_frames
+from lane_following.capture import (CameraConfig, CaptureError, ControlReporter, DeviceCapture, Reopener,
+                                    camera_matrix, open_frames)
 from lane_following.cfg import CameraConfig as CameraCfgType
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, image_msg, safe_timer
 
@@ -34,6 +45,8 @@ class CameraNode:
         self._ended = False
         self._timer: Any = None
         self._lock = threading.Lock()
+        self._reopen = Reopener()
+        self._controls = ControlReporter()
         self.bridge = ReconfigureBridge(CameraCfgType, [CameraConfig], self._on_config)
 
     def _on_config(self, configs: Any, level: int) -> None:
@@ -42,14 +55,33 @@ class CameraNode:
             old = self.config
             self.config = new
             if old is None or any(getattr(old, f) != getattr(new, f) for f in _REOPEN_FIELDS):
-                self._frames, self._ended = None, False
+                self._close()
+                self._ended = False
+                self._reopen = Reopener()  # a new source: try it now, and say again what is awaited
+            elif isinstance(self._frames, DeviceCapture) and new.controls_changed(old):
+                self._report_controls(self._frames.set_controls(new), new)
             if old is None or old.rate_hz != new.rate_hz:
                 if self._timer is not None:
                     self._timer.shutdown()
                 self._timer = safe_timer(1.0 / new.rate_hz, self._tick, self._on_error)
 
+    def _close(self) -> None:
+        if isinstance(self._frames, DeviceCapture):
+            self._frames.close()
+        self._frames = None
+
     def _on_error(self, exc: BaseException) -> None:
-        self._frames = None  # reopen on the next tick
+        self._close()  # reopen on a later tick
+
+    def _report_controls(self, results: Any, config: CameraConfig) -> None:
+        for r in self._controls.new(results):
+            rospy.logwarn("camera: %s" % r.message(config.source))
+
+    def _lost(self, config: CameraConfig, exc: Exception) -> None:
+        self._close()
+        text = self._reopen.failed(time.monotonic(), config.source, str(exc))
+        if text is not None:
+            rospy.logwarn("camera: %s" % text)
 
     def _tick(self, event: Any) -> None:
         with self._lock:
@@ -57,11 +89,15 @@ class CameraNode:
             if config is None or self._ended:
                 return
             if self._frames is None:
+                if not self._reopen.due(time.monotonic()):
+                    return
                 try:
                     self._frames = open_frames(config)
                 except CaptureError as exc:
-                    rospy.logerr_throttle(5.0, "camera: %s" % exc)
+                    self._lost(config, exc)
                     return
+                if isinstance(self._frames, DeviceCapture):
+                    self._report_controls(self._frames.control_results, config)
             try:
                 frame = next(self._frames)
             except StopIteration:
@@ -69,9 +105,11 @@ class CameraNode:
                 self._ended = True
                 return
             except (CaptureError, ValueError) as exc:
-                rospy.logerr_throttle(5.0, "camera: %s" % exc)
-                self._frames = None
+                self._lost(config, exc)
                 return
+            text = self._reopen.opened(time.monotonic(), config.source)
+            if text is not None:
+                rospy.loginfo("camera: %s" % text)
         stamp = rospy.Time.now()  # capture time: the frame was just read
         msg = image_msg(frame, "bgr8")
         msg.header.stamp = stamp
@@ -94,6 +132,9 @@ class CameraNode:
 
 
 def main() -> None:
+    # The node reports open/read failures itself, once per outage; OpenCV's V4L2 backend would add three
+    # warnings per failed open. Errors still get through.
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
     rospy.init_node("camera")
     CameraNode()
     freeze_gc()
