@@ -120,8 +120,9 @@ def evaluate(algorithm: str, config: Optional[str], labels: Sequence[LabeledImag
             raise LabelError("%s: cannot read image %s" % (label.where, label.image_path))
         detector.reset()
         result, out, _ = detect_frame(pre, detector, image)
-        records.append(score_frame(out.estimate, result.roi, result.warp_matrix, label,
-                                   image.shape[1], image.shape[0]))
+        # A grey-input detector (DeepLSD) sees the ROI unwarped (cmd_detect.detector_input).
+        warp = None if detector.INPUT == "gray" else result.warp_matrix
+        records.append(score_frame(out.estimate, result.roi, warp, label, image.shape[1], image.shape[0]))
     return records
 
 
