@@ -13,17 +13,15 @@
   <arg name="mode" default="dbw"/>                    <!-- dbw | twist -->
   <arg name="vehicle_namespace" default="/vehicle"/>  <!-- where the DBW topics live on a real car -->
   <arg name="camera_source" default="/dev/video0"/>
-  <arg name="preset" default="$(find lane_following)/config/presets/$(arg lane_detector).yaml"/>
+  <arg name="preset" default="$(find lane_following)/config/presets/course/$(arg lane_detector).yaml"/>
   <arg name="real_time_factor" default="1.0"/>
 
-  <!-- Node defaults first, then the per-algorithm preset over them (sections named after the nodes). -->
-  <rosparam command="load" file="$(find lane_following)/config/preprocessor.yaml" ns="preprocessor"/>
-  <rosparam command="load" file="$(find lane_following)/config/vehicle_controller.yaml" ns="vehicle_controller"/>
+  <!-- The cfg defaults, overridden by one preset (sections named after the nodes; src/lane_following/presets.py).
+       A node refuses to start on an unknown key or an out-of-range value in its section. -->
   <rosparam command="load" file="$(arg preset)"/>
 
   <group if="$(eval vehicle == 'sim')">
     <node pkg="lane_following" type="simulator" name="simulator" required="true">
-      <rosparam command="load" file="$(find lane_following)/config/simulator.yaml"/>
       <param name="course" value="$(arg course)"/>
       <param name="lane" value="$(arg lane)"/>
       <param name="conditions" value="$(arg condition)"/>

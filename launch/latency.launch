@@ -6,7 +6,7 @@
        roslaunch lane_following latency.launch phase:=step lane_detector:=dbscan output:=/tmp/step.json -->
   <arg name="phase" default="step"/>                  <!-- loop | step -->
   <arg name="lane_detector" default="dbscan"/>
-  <arg name="preset" default="$(find lane_following)/config/presets/$(arg lane_detector).yaml"/>
+  <arg name="preset" default="$(find lane_following)/config/presets/course/$(arg lane_detector).yaml"/>
   <arg name="steps" default="10"/>
   <arg name="duration" default="10.0"/>               <!-- s, loop-phase window -->
   <arg name="rate" default="30.0"/>                   <!-- Hz, step-phase camera rate -->
@@ -22,8 +22,6 @@
   </group>
 
   <group if="$(eval phase == 'step')">
-    <rosparam command="load" file="$(find lane_following)/config/preprocessor.yaml" ns="preprocessor"/>
-    <rosparam command="load" file="$(find lane_following)/config/vehicle_controller.yaml" ns="vehicle_controller"/>
     <rosparam command="load" file="$(arg preset)"/>
     <node pkg="lane_following" type="preprocessor" name="preprocessor"/>
     <node pkg="lane_following" type="lane_detector" name="lane_detector">

@@ -10,9 +10,7 @@
     <param name="loop" value="false"/>
     <param name="rate_hz" value="$(arg rate_hz)"/>
   </node>
-  <node pkg="lane_following" type="preprocessor" name="preprocessor">
-    <rosparam command="load" file="$(find lane_following)/config/preprocessor.yaml"/>
-  </node>
+  <node pkg="lane_following" type="preprocessor" name="preprocessor"/>
   <node pkg="lane_following" type="frame_recorder" name="frame_recorder" required="true" output="screen">
     <param name="out_dir" value="$(arg out_dir)"/>
     <param name="idle_timeout" value="2.0"/>

@@ -6,7 +6,6 @@
   <arg name="condition" default=""/>
   <arg name="real_time_factor" default="1.0"/>
   <node pkg="lane_following" type="simulator" name="simulator" required="true">
-    <rosparam command="load" file="$(find lane_following)/config/simulator.yaml"/>
     <param name="course" value="$(arg course)"/>
     <param name="lane" value="$(arg lane)"/>
     <param name="start_s" value="$(arg start_s)"/>

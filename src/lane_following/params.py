@@ -12,12 +12,13 @@ ROS-free: nothing here imports rospy or dynamic_reconfigure.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 import runpy
 import sys
 import types
-from typing import Any, ClassVar, Dict, List, Mapping, Optional, Tuple, Type, TypeVar
+from typing import Any, ClassVar, Dict, List, Mapping, Optional, Sequence, Tuple, Type, TypeVar
 
 T = TypeVar("T", bound="ConfigBase")
 
@@ -70,13 +71,21 @@ class ConfigBase:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_mapping(cls: Type[T], values: Mapping[str, Any], base: Optional[T] = None) -> T:
+    def from_mapping(cls: Type[T], values: Mapping[str, Any], base: Optional[T] = None,
+                     strict: bool = False) -> T:
         """Build from a mapping (a dynamic_reconfigure config, a YAML dict).
 
-        Keys that are not fields are ignored (a dynamic_reconfigure config also
-        holds ``groups`` and the fields of other dataclasses of the same cfg);
-        fields missing from ``values`` keep ``base``'s value, else the default.
+        Fields missing from ``values`` keep ``base``'s value, else the default.
+
+        Args:
+            strict: raise :class:`ConfigError` naming the first key that is not a field (every YAML
+                path uses this, so a misspelt key never falls back to the default silently). Off,
+                such keys are ignored: a dynamic_reconfigure config also holds ``groups``.
         """
+        if strict:
+            unknown = sorted(str(k) for k in values if k not in cls.field_names())
+            if unknown:
+                raise ConfigError(unknown_key_message(unknown[0], cls.field_names(), cls.CFG))
         kwargs = {}
         for name in cls.field_names():
             if name in values:
@@ -93,6 +102,14 @@ class ConfigBase:
 
 
 _TYPE_NAMES = {"bool": bool, "int": int, "float": float, "str": str}
+
+
+def unknown_key_message(key: str, known: Sequence[str], cfg: str = "") -> str:
+    """``unknown parameter 'x' (not in cfg/<cfg>.cfg; did you mean 'y'?)``: the closest known name, if any."""
+    where = "not in cfg/%s.cfg" % cfg if cfg else "not a known parameter"
+    close = difflib.get_close_matches(key, list(known), n=1)
+    hint = "; did you mean %r?" % close[0] if close else ""
+    return "unknown parameter %r (%s%s)" % (key, where, hint)
 
 
 def require_finite(name: str, value: Any, error: Type[ValueError] = ValueError) -> float:

@@ -1,8 +1,10 @@
-"""Where the package's data files (config/, models/) are: the source tree, or the installed share dir."""
+"""Where the package's data files (config/, models/) are: the source tree, or the installed share dir.
+
+Presets (``config/presets``) are read by :mod:`lane_following.presets`.
+"""
 from __future__ import annotations
 
 import os
-from typing import Any, Dict, Optional
 
 _HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -24,23 +26,3 @@ def package_root() -> str:
 
 def resource(*parts: str) -> str:
     return os.path.join(package_root(), *parts)
-
-
-def load_yaml(path: str) -> Dict[str, Any]:
-    import yaml
-
-    with open(path) as fh:
-        data = yaml.safe_load(fh)
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise ValueError("%s: expected a mapping at the top level" % path)
-    return data
-
-
-def load_preset(algorithm: str, path: Optional[str] = None) -> Dict[str, Any]:
-    """The per-algorithm preset (sections preprocessor, lane_detector, vehicle_controller, simulator)."""
-    path = path or resource("config", "presets", "%s.yaml" % algorithm)
-    if not os.path.isfile(path):
-        raise FileNotFoundError("no preset for %r at %s" % (algorithm, path))
-    return load_yaml(path)

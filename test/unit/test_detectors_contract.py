@@ -1,4 +1,4 @@
-"""The detector contract (STYLE "Tests"), for every registered detector, plus presets and the CLI.
+"""The detector contract (STYLE "Tests"), for every registered detector, plus the CLI.
 
 Parametrized over ``DETECTORS`` so a detector added later is covered without editing this file:
 a blank frame gives NO_LINES, the input is never modified, a mirrored frame gives the mirrored offset,
@@ -18,7 +18,7 @@ import pytest
 
 import detector_frames as F
 from conftest import REPO
-from lane_following.detectors import DETECTORS, LaneEstimate, LaneStatus, common, create
+from lane_following.detectors import DETECTORS, LaneEstimate, LaneStatus, create
 from lane_following.params import ConfigBase, ConfigError
 
 NAMES = sorted(DETECTORS)
@@ -193,57 +193,7 @@ def test_config_combination_errors_are_config_errors() -> None:
         DETECTORS["kmeans"].Config(min_lane_gap_frac=float("nan"))
 
 
-# --------------------------------------------------------------------------
-# Presets
-# --------------------------------------------------------------------------
-
-def test_course_preset_equals_cfg_defaults() -> None:
-    """The cfg defaults are the course camera's values; course.yaml restates them for the launch files."""
-    from lane_following.preprocess import PreprocessConfig
-
-    preset = common.load_preset("course")
-    assert set(preset) == {"preprocessor"} | set(CLASSICAL)
-    assert preset["preprocessor"] == PreprocessConfig().as_dict()
-    for name in CLASSICAL:
-        assert preset[name] == DETECTORS[name].Config().as_dict(), name
-
-
-def test_highway_preset_is_valid_and_differs() -> None:
-    from lane_following.preprocess import PreprocessConfig
-
-    preset = common.load_preset("highway")
-    assert set(PreprocessConfig.field_names()) >= set(preset["preprocessor"])
-    assert PreprocessConfig.from_mapping(preset["preprocessor"]) != PreprocessConfig()
-    for name in CLASSICAL:
-        cfg = common.detector_config(preset, name)
-        assert isinstance(cfg, DETECTORS[name].Config)
-        assert cfg != DETECTORS[name].Config(), "%s section changes nothing" % name
-
-
-def test_preset_errors(tmp_path) -> None:
-    with pytest.raises(common.PresetError):
-        common.load_preset(str(tmp_path / "missing.yaml"))
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("kmeans: [1, 2]\n")
-    with pytest.raises(common.PresetError):
-        common.load_preset(str(bad))
-    broken = tmp_path / "broken.yaml"
-    broken.write_text("kmeans: {search_row_frac: [\n")
-    with pytest.raises(common.PresetError):
-        common.load_preset(str(broken))
-    unknown = tmp_path / "unknown.yaml"
-    unknown.write_text("kmeans:\n  search_row: 0.5\n")
-    with pytest.raises(common.PresetError, match="search_row"):
-        common.detector_config(common.load_preset(str(unknown)), "kmeans")
-    out_of_range = tmp_path / "range.yaml"
-    out_of_range.write_text("kmeans:\n  search_row_frac: 1.5\n")
-    with pytest.raises(ConfigError):
-        common.detector_config(common.load_preset(str(out_of_range)), "kmeans")
-
-
-def test_preset_files_are_where_the_package_looks() -> None:
-    assert common.PRESET_DIR == REPO / "config" / "detectors"
-    assert (common.PRESET_DIR / "course.yaml").is_file() and (common.PRESET_DIR / "highway.yaml").is_file()
+# Presets (config/presets, one loader for every path): test_config_files.py.
 
 
 # --------------------------------------------------------------------------
@@ -291,7 +241,7 @@ def test_detect_cli_prints_one_json_object_per_frame(name: str, course_frame_png
 
 def test_detect_cli_rejects_a_bad_preset(course_frame_png, tmp_path) -> None:
     bad = tmp_path / "p.yaml"
-    bad.write_text("dbscan:\n  eps: 3\n")
+    bad.write_text("lane_detector:\n  eps: 3\n")  # misspelt eps_px: an error, not the default
     rc, out = _main(["detect", "--algorithm", "dbscan", "--config", str(bad), str(course_frame_png)])
     assert rc == 1 and out == ""
 

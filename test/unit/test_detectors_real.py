@@ -16,7 +16,8 @@ import cv2
 import numpy as np
 import pytest
 
-from lane_following.detectors import LaneStatus, common, create
+from lane_following.detectors import LaneStatus, create
+from lane_following.presets import load_preset, section_config
 
 DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data"
 ROAD = DATA / "road_images"
@@ -33,9 +34,14 @@ pytestmark = pytest.mark.skipif(not ROAD.is_dir(),
 @pytest.fixture(scope="module")
 def highway():
     preprocess = pytest.importorskip("lane_following.preprocess")
-    preset = common.load_preset("highway")
-    pre = preprocess.Preprocessor(preprocess.PreprocessConfig.from_mapping(preset["preprocessor"]))
-    return pre, preset
+
+    def pipeline(name: str):
+        """The Preprocessor and a fresh detector from config/presets/highway/<name>.yaml."""
+        preset = load_preset(name, "highway")
+        pre = preprocess.Preprocessor(section_config(preset, "preprocessor"))
+        return pre, create(name, section_config(preset, "lane_detector", name))
+
+    return pipeline
 
 
 def _image(rel: str) -> np.ndarray:
@@ -47,10 +53,9 @@ def _image(rel: str) -> np.ndarray:
 
 @pytest.mark.parametrize("name", CLASSICAL)
 def test_every_road_image_runs(name: str, highway) -> None:
-    pre, preset = highway
+    pre, det = highway(name)
     paths = sorted(ROAD.glob("udacity_*/*.jpg"))
     assert len(paths) >= 20
-    det = create(name, common.detector_config(preset, name))
     for path in paths:
         mask = pre.process(cv2.imread(str(path))).image
         out = det.detect(mask, debug=True)
@@ -64,9 +69,9 @@ def test_every_road_image_runs(name: str, highway) -> None:
 @pytest.mark.parametrize("name", CLASSICAL)
 @pytest.mark.parametrize("rel", STRAIGHT)
 def test_straight_frames_centre_near_the_middle(name: str, rel: str, highway) -> None:
-    pre, preset = highway
+    pre, det = highway(name)
     mask = pre.process(_image(rel)).image
-    est = create(name, common.detector_config(preset, name)).detect(mask).estimate
+    est = det.detect(mask).estimate
     expected = LaneStatus.ONE_LINE if name == "largest_contour" else LaneStatus.TWO_LINES
     assert est.status == expected, "%s on %s: %s" % (name, rel, est.status.name)
     assert abs(est.cx / est.width - 0.5) <= CENTRE_TOL_FRAC, "%s on %s: cx = %.3f W" % (name, rel, est.cx / est.width)
@@ -78,8 +83,7 @@ def test_video_clip_tracks_the_lane(name: str, highway) -> None:
     clip = ROAD / "clips" / "solidWhiteRight.mp4"
     if not clip.is_file():
         pytest.skip("clip %s is absent" % clip.name)
-    pre, preset = highway
-    det = create(name, common.detector_config(preset, name))  # one detector: state carries across frames
+    pre, det = highway(name)  # one detector: state carries across frames
     statuses = []
     for frame in itertools.islice(frames_mod.iter_frames([str(clip)]), 0, 221, 8):
         est = det.detect(pre.process(frame.image).image).estimate

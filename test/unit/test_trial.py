@@ -14,7 +14,7 @@ from lane_following.detectors.base import LaneDetector, LaneEstimate
 from lane_following.evaluation.study import StudyPlan, markdown_report, plan_jobs, summarize
 from lane_following.evaluation.trial import TrialError, TrialSetup, run_trial
 from lane_following.params import ConfigBase
-from lane_following.resources import load_preset
+from lane_following.presets import load_preset
 
 
 class _Blind(LaneDetector):

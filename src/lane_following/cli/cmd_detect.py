@@ -19,7 +19,6 @@ import cv2
 import numpy as np
 
 from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, create
-from lane_following.detectors import common
 
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
 
@@ -34,8 +33,9 @@ def register(subparsers: Any) -> None:
                     "([x0, y0, x1, y1] of the ROI in the frame). NaN values are printed as null.")
     d.add_argument("inputs", nargs="+", metavar="INPUT", help="image file, folder of images, video or ROS 1 bag")
     d.add_argument("--algorithm", required=True, choices=sorted(_known()), help="detector to run")
-    d.add_argument("--config", help="preset YAML (sections preprocessor: and <algorithm>:) or a preset name in "
-                                    "config/detectors (course, highway); default: the cfg defaults (= course)")
+    d.add_argument("--config", help="preset: a YAML file (sections named after the nodes: preprocessor:, "
+                                    "lane_detector:, ...) or a setting name, course or highway = "
+                                    "config/presets/SETTING/ALGORITHM.yaml; default: the cfg defaults")
     d.add_argument("--debug-out", metavar="DIR",
                    help="write each frame's debug image to DIR/<n>_<stem>_<frame>_<algo>.png (n counts all frames)")
     d.add_argument("--topic", help="bag image topic (default: the bag's only image topic)")
@@ -53,7 +53,8 @@ def register(subparsers: Any) -> None:
     b.add_argument("--scenes", type=int, default=56, help="synthetic scenes rendered (default 56 = 4 per kind)")
     b.add_argument("--seed", type=int, default=0, help="seed of the scene set (default 0)")
     b.add_argument("--algorithms", nargs="+", metavar="NAME", help="detectors (default: %s)" % " ".join(CLASSICAL))
-    b.add_argument("--config", help="preset YAML or name (default: the cfg defaults = course)")
+    b.add_argument("--config", help="preset YAML or setting name (course, highway), as for detect "
+                                    "(default: the cfg defaults)")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.set_defaults(func=run_bench)
 
@@ -67,16 +68,17 @@ def _known() -> List[str]:
 # --------------------------------------------------------------------------
 
 def setup_pipeline(algorithm: str, config: Optional[str]) -> Tuple[Any, LaneDetector]:
-    """The Preprocessor and the detector configured from a preset (cfg defaults without one)."""
-    from lane_following.preprocess import PreprocessConfig, Preprocessor
+    """The Preprocessor and the detector configured from a preset (cfg defaults without one).
 
-    preset = common.load_preset(config) if config else {}  # type: Dict[str, Dict[str, Any]]
-    pre_section = preset.get("preprocessor", {})
-    unknown = sorted(set(pre_section) - set(PreprocessConfig.field_names()))
-    if unknown:
-        raise common.PresetError("preset section 'preprocessor' has unknown parameters: %s" % ", ".join(unknown))
-    pre = Preprocessor(PreprocessConfig.from_mapping(pre_section))
-    return pre, create(algorithm, common.detector_config(preset, algorithm))
+    Raises:
+        PresetError: the preset is missing, or not valid against the cfgs (file, section and key named).
+    """
+    from lane_following.preprocess import Preprocessor
+    from lane_following.presets import load_preset, section_config
+
+    preset = load_preset(algorithm, config) if config else {}  # type: Dict[str, Dict[str, Any]]
+    pre = Preprocessor(section_config(preset, "preprocessor"))
+    return pre, create(algorithm, section_config(preset, "lane_detector", algorithm))
 
 
 def detector_input(detector: LaneDetector, frame_bgr: np.ndarray, result: Any) -> np.ndarray:
@@ -164,10 +166,10 @@ def centre_error_px(estimate: LaneEstimate, roi: Sequence[int], center_x: np.nda
     return abs(estimate.cx + x0 - truth)
 
 
-def bench_detector(name: str, config: Optional[str], frames: List[Any], results: List[Any],
-                   n_timed: int) -> Dict[str, Any]:
+def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed: int) -> Dict[str, Any]:
     """Latency and accuracy of one detector (see the ``bench`` description)."""
     pre, det = setup_pipeline(name, config)
+    results = [pre.process(f.image) for f in frames]  # with this detector's preset's preprocessing
     inputs = [detector_input(det, f.image, r) for f, r in zip(frames, results)]
     for x in inputs[: min(len(inputs), 10)]:  # warm-up: caches, first-call costs (sklearn imports, warp matrix)
         det.detect(x)
@@ -220,7 +222,6 @@ class _KindFrame:
 
 
 def run_bench(args: argparse.Namespace) -> int:
-    from lane_following.preprocess import PreprocessConfig, Preprocessor
     from lane_following.synth import make_scene_set, render_road
 
     if args.frames < 1 or args.scenes < 1:
@@ -232,10 +233,7 @@ def run_bench(args: argparse.Namespace) -> int:
     kinds = _scene_kinds()
     scenes = make_scene_set(args.scenes, seed=args.seed)
     frames = [_KindFrame(render_road(s), kinds[i % len(kinds)] if kinds else "?") for i, s in enumerate(scenes)]
-    preset = common.load_preset(args.config) if args.config else {}
-    pre = Preprocessor(PreprocessConfig.from_mapping(preset.get("preprocessor", {})))
-    results = [pre.process(f.image) for f in frames]
-    rows = [bench_detector(n, args.config, frames, results, args.frames) for n in names]
+    rows = [bench_detector(n, args.config, frames, args.frames) for n in names]
     if args.json:
         print(json.dumps({"size": [640, 480], "scenes": len(frames), "seed": args.seed,
                           "load_average": os.getloadavg()[0],

@@ -23,7 +23,6 @@ import cv2
 import numpy as np
 
 from lane_following.frames import iter_frames, write_image_bag
-from lane_following.params import ConfigError
 from lane_following.preprocess import PreprocessConfig, Preprocessor
 from lane_following.synth import RoadScene, make_scene_set, render_road
 
@@ -42,7 +41,8 @@ def register(subparsers: Any) -> None:
                     "DIR/NNNNNN.png (mono8, the processed ROI) plus DIR/summary.json.")
     p.add_argument("inputs", nargs="+", metavar="INPUT", help="image file, folder of images, video or ROS 1 bag")
     p.add_argument("--out", required=True, help="output folder (created)")
-    p.add_argument("--config", help="YAML file of Preprocessor parameters (cfg names, e.g. threshold_lower: 200)")
+    p.add_argument("--config", help="YAML file: a preset (its preprocessor: section is used) or Preprocessor "
+                                     "parameters (cfg names, e.g. threshold_lower: 200)")
     p.add_argument("--topic", help="bag image topic (default: the bag's only image topic)")
     p.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0 = all)")
     p.add_argument("--debug", action="store_true", help="also write DIR/NNNNNN_debug.png overlays")
@@ -81,28 +81,17 @@ def register(subparsers: Any) -> None:
 # --------------------------------------------------------------------------
 
 def load_config(path: Optional[str]) -> PreprocessConfig:
-    """A PreprocessConfig from a flat YAML mapping of cfg names (unknown keys are an error)."""
+    """A PreprocessConfig from a YAML file: a preset (its ``preprocessor`` section) or a flat mapping of
+    Preprocessor parameters; read by the one preset loader (:mod:`lane_following.presets`), so an unknown key
+    is an error naming the file and the key."""
     if not path:
         return PreprocessConfig()
-    import yaml
+    from lane_following.presets import SECTIONS, read_yaml, validate_section
 
-    try:
-        with open(path) as fh:
-            values = yaml.safe_load(fh)
-    except yaml.YAMLError as exc:
-        raise ConfigError("%s: not valid YAML: %s" % (path, exc)) from None
-    if values is None:
-        values = {}
-    if not isinstance(values, dict):
-        raise ConfigError("%s: expected a mapping of Preprocessor parameters, got %s" % (path, type(values).__name__))
-    unknown = sorted(set(values) - set(PreprocessConfig.field_names()))
-    if unknown:
-        raise ConfigError("%s: unknown Preprocessor parameters %s (known: %s)"
-                          % (path, unknown, ", ".join(PreprocessConfig.field_names())))
-    try:
-        return PreprocessConfig.from_mapping(values)
-    except ConfigError as exc:
-        raise ConfigError("%s: %s" % (path, exc)) from None
+    values = read_yaml(path)
+    if values and all(k in SECTIONS for k in values):
+        values = values.get("preprocessor") or {}
+    return PreprocessConfig.from_mapping(validate_section("preprocessor", values, source=path), strict=True)
 
 
 def run_preprocess(args: argparse.Namespace) -> int:

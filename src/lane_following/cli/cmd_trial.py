@@ -70,7 +70,10 @@ def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--condition", default="", help="comma-separated condition names (e.g. tree_shadows,sun_glare)")
     p.add_argument("--attempts", type=int, default=5)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--preset", default=None, help="preset YAML (default config/presets/ALGORITHM.yaml)")
+    p.add_argument("--preset", default=None,
+                   help="preset: a YAML file, or a setting name (course, highway) = "
+                        "config/presets/SETTING/ALGORITHM.yaml (default: course); sections named after the nodes, "
+                        "an unknown key is an error")
     p.add_argument("--latency-ms", type=float, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -103,10 +106,10 @@ def _conditions(text: str) -> tuple:
     return tuple(c.strip() for c in text.split(",") if c.strip() and c.strip() != "clear")
 
 
-def _preset(algorithm: str, path: Optional[str]) -> Dict[str, Any]:
-    from lane_following.resources import load_preset
+def _preset(algorithm: str, name_or_path: Optional[str]) -> Dict[str, Any]:
+    from lane_following.presets import load_preset
 
-    return load_preset(algorithm, path)
+    return load_preset(algorithm, name_or_path)
 
 
 def _table(rows: List[Dict[str, Any]]) -> str:

@@ -177,8 +177,9 @@ def detector_class(name: str) -> Type[LaneDetector]:
 
 
 def create(name: str, config: Any = None) -> LaneDetector:
-    """Instantiate a registered detector by name; ``config`` may be a mapping or a config object."""
+    """Instantiate a registered detector by name; ``config`` may be a mapping (strict: an unknown key is a
+    :class:`~lane_following.params.ConfigError`) or a config object."""
     cls = detector_class(name)
     if config is not None and not isinstance(config, ConfigBase):
-        config = cls.Config.from_mapping(config)
+        config = cls.Config.from_mapping(config, strict=True)
     return cls(config)

@@ -9,8 +9,9 @@
   perspective-aware static offset from a line to the lane centre
   (sections VI-1, VI-4), homographies;
 * debug drawing: every function draws on a BGR canvas and returns it; nothing
-  here shows a window;
-* detector presets (``config/detectors/*.yaml``).
+  here shows a window.
+
+Presets (``config/presets``) are read by :mod:`lane_following.presets`.
 
 Conventions: images are ``(H, W) uint8`` masks, white = non-zero; segments are
 ``(N, 4) float32`` arrays of ``x1, y1, x2, y2`` (px, origin top-left, y down);
@@ -19,8 +20,7 @@ points are ``(M, 2) float32`` arrays of ``x, y`` (px).
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -50,10 +50,6 @@ GREY = (128, 128, 128)
 ORANGE = (0, 165, 255)
 #: Cluster colours: the first two are the chosen lane lines, the rest other clusters.
 CLUSTER_COLOURS = (GREEN, RED, CYAN, MAGENTA, ORANGE, BLUE)
-
-
-class PresetError(ValueError):
-    """A detector preset file is missing, malformed or names unknown sections/parameters."""
 
 
 # --------------------------------------------------------------------------
@@ -468,65 +464,3 @@ def side_by_side(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     right = cv2.resize(right, (rw, h), interpolation=cv2.INTER_NEAREST)
     sep = np.full((h, 4, 3), 64, np.uint8)
     return np.hstack([left, sep, right])
-
-
-# --------------------------------------------------------------------------
-# Presets (config/detectors/*.yaml)
-# --------------------------------------------------------------------------
-
-#: ``config/detectors`` of the source tree (None when the package runs from elsewhere).
-PRESET_DIR = Path(__file__).resolve().parents[3] / "config" / "detectors"
-
-
-def preset_path(name_or_path: str) -> Path:
-    """A preset file: an existing path, or a name (``course``, ``highway``) in :data:`PRESET_DIR`."""
-    p = Path(name_or_path)
-    if p.is_file():
-        return p
-    candidate = PRESET_DIR / (name_or_path if name_or_path.endswith(".yaml") else name_or_path + ".yaml")
-    if candidate.is_file():
-        return candidate
-    raise PresetError("preset %r not found (neither a file nor a name in %s)" % (name_or_path, PRESET_DIR))
-
-
-def load_preset(name_or_path: str) -> Dict[str, Dict[str, Any]]:
-    """Read a preset YAML: ``{section: {parameter: value}}``.
-
-    Sections are ``preprocessor`` (names of ``cfg/Preprocessor.cfg``) and one per detector (names of
-    that detector's cfg). Values are validated when the configs are built (:func:`detector_config`).
-
-    Raises:
-        PresetError: unreadable file, not a mapping of mappings.
-    """
-    import yaml  # Debian's python3-yaml (a rospy dependency); imported here so the detectors do not need it.
-
-    path = preset_path(name_or_path)
-    try:
-        with open(path, "r") as f:
-            data = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError) as exc:
-        raise PresetError("cannot read preset %s: %s" % (path, exc)) from None
-    if data is None:
-        data = {}
-    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
-        raise PresetError("preset %s must map section names to mappings of parameters" % path)
-    return {str(k): dict(v) for k, v in data.items()}
-
-
-def detector_config(preset: Dict[str, Dict[str, Any]], name: str) -> Any:
-    """The validated config of detector ``name`` from a loaded preset (cfg defaults where absent).
-
-    Raises:
-        PresetError: the section names parameters the detector's cfg does not have.
-        ConfigError: a value is out of range or of the wrong type.
-    """
-    from lane_following.detectors import DETECTORS
-
-    if name not in DETECTORS:
-        raise KeyError("unknown detector %r; known: %s" % (name, ", ".join(sorted(DETECTORS))))
-    cls = DETECTORS[name].Config
-    section = preset.get(name, {})
-    unknown = sorted(set(section) - set(cls.field_names()))
-    if unknown:
-        raise PresetError("preset section %r has unknown parameters: %s" % (name, ", ".join(unknown)))
-    return cls.from_mapping(section)

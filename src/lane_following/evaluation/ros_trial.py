@@ -473,9 +473,13 @@ def plan_from_args(args: Any) -> RosTrialPlan:
         course = os.path.abspath(course)  # roslaunch runs elsewhere
     preset = getattr(args, "preset", None)
     if preset is not None:
-        if not os.path.isfile(preset):
-            raise TrialError("preset %s: no such file" % preset)
-        preset = os.path.abspath(preset)
+        from lane_following.presets import PresetError, load_preset, preset_path
+
+        try:
+            preset = os.path.abspath(preset_path(str(args.algorithm), preset))  # a file or a setting name
+            load_preset(str(args.algorithm), preset)  # strict: a bad key fails here, naming it, not in a node
+        except PresetError as exc:
+            raise TrialError(str(exc)) from None
     condition = ",".join(c.strip() for c in str(getattr(args, "condition", "") or "").split(",")
                          if c.strip() and c.strip() != "clear")
     out_dir = os.path.abspath(str(getattr(args, "out", None) or "out/trial"))

@@ -149,7 +149,8 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
         setup: the trial.
         preset: parameter sections named after the nodes, ``preprocessor``, ``lane_detector``,
             ``vehicle_controller``, ``simulator`` (keys = the respective cfg names): the same per-algorithm
-            YAML preset (``config/presets/<algorithm>.yaml``) that the launch files load.
+            YAML preset (``config/presets/<setting>/<algorithm>.yaml``, :func:`lane_following.presets.load_preset`)
+            that the launch files load; an unknown key raises :class:`~lane_following.params.ConfigError`.
         detector_factory: build the detector (tests inject one); default: the registry's ``setup.algorithm``.
         course: a ready course object (else built from ``setup.course``).
         progress: called with the fraction done (0..1) of the current attempt, now and then.
@@ -162,14 +163,15 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
     speed = setup.lane_speed()
     if not (math.isfinite(speed) and speed > 0):
         raise TrialError("speed must be > 0, got %r" % speed)
-    sim_cfg = SimulatorConfig.from_mapping(dict(preset.get("simulator", {}), lane=setup.lane, course=setup.course))
+    sim_cfg = SimulatorConfig.from_mapping(dict(preset.get("simulator", {}), lane=setup.lane, course=setup.course),
+                                           strict=True)
     if course is None:
         course = make_course(setup.course, seed=setup.seed)
     lane_len = course.lanes[setup.lane].length_m
-    pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}))
+    pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}), strict=True)
     ctrl_values = dict(preset.get("vehicle_controller", {}))
     ctrl_values.update(drive_on=True, speed=speed, speed_limit=max(speed, float(ctrl_values.get("speed_limit", 0.0))))
-    ctrl_cfg = VehicleControllerConfig.from_mapping(ctrl_values)
+    ctrl_cfg = VehicleControllerConfig.from_mapping(ctrl_values, strict=True)
     if detector_factory is None:
         det_values = preset.get("lane_detector", {})
 

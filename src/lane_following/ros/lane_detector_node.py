@@ -51,7 +51,7 @@ class LaneDetectorNode:
         self._latest: Optional[Tuple[Any, LaneEstimate]] = None  # (header, estimate) of the async worker
         self._wake = threading.Event()
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
-        self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config)
+        self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config, node_params=("algorithm",))
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
         if hasattr(self.detector, "warmup"):
             self.detector.warmup()  # load the model and run it once before the first real frame

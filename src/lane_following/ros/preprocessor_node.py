@@ -7,9 +7,11 @@ Publishes:
     lane/preprocessed/debug (sensor_msgs/Image, bgr8): ROI and mask over the input; only while subscribed.
     lane/roi_gray (sensor_msgs/Image, mono8): the ROI in grayscale without blur/threshold, for detectors that
         must see texture (DeepLSD); only while subscribed.
-Parameters (cfg/Preprocessor.cfg, dynamic_reconfigure; initial values from config/preprocessor.yaml):
+Parameters (cfg/Preprocessor.cfg, dynamic_reconfigure; initial values: the cfg defaults, overridden by the
+preset's ``preprocessor`` section that the launch file loads):
     crop_*_frac, blur_*, grayscale_enable, threshold_*, mask_*, warp_*, canny_*, debug_overlay.
-    An invalid combination is rejected with the reason logged once; the previous config stays.
+    An out-of-range value or invalid combination is refused with its reason logged every time; the previous
+    config stays (see lane_following.ros.common.ReconfigureBridge).
 """
 from __future__ import annotations
 

@@ -1,0 +1,18 @@
+# Preset: deeplsd on highways, for forward dash cameras (the Udacity frames of ../shared/data/road_images:
+# 960x540 and 1280x720, camera near the vehicle's centre line, vanishing point at ~59% of the height, hood
+# below ~93%; lanes 3.7 m, dashed lines 3 m dash / 9 m gap, yellow left edge line). Geometry is in fractions,
+# so both sizes share it. Measured on straight_lines1/2, solidWhiteRight, solidYellowLeft (ROI fractions of
+# width): left line x = 0.455 (top row) .. 0.225 (bottom row), right line x = 0.548 .. 0.80, lane centre
+# 0.50 .. 0.51.
+# Overrides of the cfg defaults (which are the course camera's) only, in sections named after the nodes
+# (preprocessor: cfg/Preprocessor.cfg, lane_detector: cfg/DeepLsd.cfg). Every file of a setting stands alone (a
+# launch file loads exactly one), so the preprocessor section is the same in each highway preset.
+# Use: `lanefollow detect --algorithm deeplsd --config highway ...`. Format: src/lane_following/presets.py.
+preprocessor:
+  crop_top_frac: 0.63     # just below the horizon: no cars or trees at the vanishing point
+  crop_bottom_frac: 0.92  # above the hood of the 1280x720 camera
+  # Yellow paint is ~185-200 in grey; sunlit concrete (test1, test5) ~170-200: 190 keeps the yellow edge.
+  threshold_lower: 190
+  mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
+  mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+# lane_detector: not tuned for highways; the DeepLsd.cfg defaults.

@@ -1,0 +1,28 @@
+# Preset: lsrl on highways, for forward dash cameras (the Udacity frames of ../shared/data/road_images:
+# 960x540 and 1280x720, camera near the vehicle's centre line, vanishing point at ~59% of the height, hood
+# below ~93%; lanes 3.7 m, dashed lines 3 m dash / 9 m gap, yellow left edge line). Geometry is in fractions,
+# so both sizes share it. Measured on straight_lines1/2, solidWhiteRight, solidYellowLeft (ROI fractions of
+# width): left line x = 0.455 (top row) .. 0.225 (bottom row), right line x = 0.548 .. 0.80, lane centre
+# 0.50 .. 0.51.
+# Overrides of the cfg defaults (which are the course camera's) only, in sections named after the nodes
+# (preprocessor: cfg/Preprocessor.cfg, lane_detector: cfg/Lsrl.cfg). Every file of a setting stands alone (a
+# launch file loads exactly one), so the preprocessor section is the same in each highway preset.
+# Use: `lanefollow detect --algorithm lsrl --config highway ...`. Format: src/lane_following/presets.py.
+preprocessor:
+  crop_top_frac: 0.63     # just below the horizon: no cars or trees at the vanishing point
+  crop_bottom_frac: 0.92  # above the hood of the 1280x720 camera
+  # Yellow paint is ~185-200 in grey; sunlit concrete (test1, test5) ~170-200: 190 keeps the yellow edge.
+  threshold_lower: 190
+  mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
+  mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+lane_detector:
+  # The lane trapezoid widened to 1.5 lane widths, from 10% of the ROI down (the top rows are too far away).
+  src_top_y_frac: 0.1
+  src_top_center_x_frac: 0.5025
+  src_top_half_width_frac: 0.1055
+  src_bottom_center_x_frac: 0.5125
+  src_bottom_half_width_frac: 0.4315
+  warp_width_frac: 0.3
+  hough_threshold: 20
+  min_line_length_px: 15
+  max_line_gap_px: 20
