@@ -22,6 +22,7 @@ from typing import Any, Dict, List, Optional
 import cv2
 import numpy as np
 
+from lane_following.evaluation.labels import culane_lines_text, tusimple_record
 from lane_following.frames import iter_frames, write_image_bag
 from lane_following.preprocess import PreprocessConfig, Preprocessor
 from lane_following.synth import RoadScene, make_scene_set, render_road
@@ -32,6 +33,9 @@ TEST_TOPIC = "/camera/image_raw"
 TEST_RATE_HZ = 30.0
 TEST_START_S = 1700000000.0  # a fixed epoch: the bag's bytes must not depend on when it was made
 GT_ROWS = (270, 330, 390, 450)  # rows (px) whose ground truth the sidecar lists
+SYNTH_TUSIMPLE = "tusimple.json"  # synth-frames' TuSimple label file
+SYNTH_CULANE_LIST = "list.txt"  # synth-frames' CULane list file
+SYNTH_LABEL_STEP_PX = 10  # label rows step (px), as TuSimple's h_samples and CULane's points
 
 
 def register(subparsers: Any) -> None:
@@ -69,7 +73,13 @@ def register(subparsers: Any) -> None:
     s = subparsers.add_parser(
         "synth-frames", help="write synthetic road frames with ground truth",
         description="Render make_scene_set(N, SEED) to OUT/NNNNNN.png plus OUT/ground_truth.json "
-                    "(per scene: its parameters and the true lane centre/left/right x per row).")
+                    "(per scene: its parameters and the true lane centre/left/right x per row), and label the "
+                    "set in both standard formats for `lanefollow evaluate-images`: OUT/%s (TuSimple: JSON "
+                    "lines, raw_file, lanes, h_samples every %d rows up from the bottom row) and "
+                    "OUT/NNNNNN.lines.txt beside each image plus the list OUT/%s (CULane). The labels hold the "
+                    "ego lane's painted lines (dashed lines through their gaps, as both datasets label them; a "
+                    "'none' line is not labelled; the opposing lane's far line is not labelled)."
+                    % (SYNTH_TUSIMPLE, SYNTH_LABEL_STEP_PX, SYNTH_CULANE_LIST))
     s.add_argument("--out", required=True, help="output folder (created)")
     s.add_argument("-n", type=int, default=14, help="number of scenes (default 14)")
     s.add_argument("--seed", type=int, default=0, help="seed of the scene set (default 0)")
@@ -243,13 +253,42 @@ def run_synth_frames(args: argparse.Namespace) -> int:
         raise ValueError("-n must be >= 1")
     os.makedirs(args.out, exist_ok=True)
     records = []
+    tusimple = []
     for i, scene in enumerate(make_scene_set(args.n, seed=args.seed)):
         frame = render_road(scene)
         name = "%06d.png" % i
         _write_png(os.path.join(args.out, name), frame.image)
         rows = list(range(0, scene.height, 10))
         records.append(dict(image=name, scene=_scene_dict(scene), **_gt_rows(frame, rows)))
+        h_samples, lanes_x = _label_lanes(frame)
+        tusimple.append(tusimple_record(name, lanes_x, h_samples))
+        ys = np.asarray(h_samples, np.float64)
+        lanes = [np.stack([x, ys], axis=1)[np.isfinite(x)] for x in lanes_x]
+        with open(os.path.join(args.out, "%06d.lines.txt" % i), "w") as fh:
+            fh.write(culane_lines_text([lane for lane in lanes if len(lane)]))
     with open(os.path.join(args.out, "ground_truth.json"), "w") as fh:
         json.dump({"frames": records}, fh, indent=1)
-    print("wrote %d frames + ground_truth.json to %s" % (len(records), args.out))
+    with open(os.path.join(args.out, SYNTH_TUSIMPLE), "w") as fh:
+        fh.writelines(json.dumps(r) + "\n" for r in tusimple)
+    with open(os.path.join(args.out, SYNTH_CULANE_LIST), "w") as fh:
+        fh.writelines(r["image"] + "\n" for r in records)
+    print("wrote %d frames + ground_truth.json, %s (TuSimple) and *.lines.txt + %s (CULane) to %s"
+          % (len(records), SYNTH_TUSIMPLE, SYNTH_CULANE_LIST, args.out))
     return 0
+
+
+def _label_lanes(frame: Any) -> Any:
+    """(h_samples, [x per row for each labelled line]) of a SynthFrame: rows every SYNTH_LABEL_STEP_PX up from
+    the bottom row, x NaN where the line is off the image or the row sees no ground."""
+    scene = frame.scene
+    h_samples = list(range(scene.height - 1, -1, -SYNTH_LABEL_STEP_PX))[::-1]
+    lanes_x = []
+    for kind, xs in ((scene.left_line, frame.left_x), (scene.right_line, frame.right_x)):
+        if kind == "none":
+            continue
+        x = np.asarray(xs, np.float64)[h_samples]
+        with np.errstate(invalid="ignore"):
+            x = np.where((x >= 0) & (x <= scene.width - 1), x, np.nan)
+        if np.isfinite(x).any():
+            lanes_x.append(x)
+    return h_samples, lanes_x
