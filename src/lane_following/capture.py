@@ -63,6 +63,11 @@ class CameraConfig(ConfigBase):
             raise ConfigError("Camera.white_balance_k=%d: a colour temperature is 1000-10000 K (-1 = leave)"
                               % self.white_balance_k)
 
+    @property
+    def requested_controls(self) -> Tuple[str, ...]:
+        """Names of the device controls set to a value (not -1 = leave)."""
+        return tuple(name for name, _, _ in CONTROLS if getattr(self, name) != LEAVE)
+
     def controls_changed(self, other: "CameraConfig") -> bool:
         """Whether ``other`` asks for different device controls (applied live, without reopening)."""
         return any(getattr(self, name) != getattr(other, name) for name, _, _ in CONTROLS)

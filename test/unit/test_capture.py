@@ -143,6 +143,8 @@ def test_bad_control_combinations_are_refused() -> None:
         CameraConfig(white_balance_k=500)
     assert CameraConfig(gain=3).controls_changed(CameraConfig()) and not CameraConfig().controls_changed(
         CameraConfig(rate_hz=10.0))
+    assert CameraConfig(gain=3, auto_exposure=0).requested_controls == ("auto_exposure", "gain")
+    assert CameraConfig().requested_controls == ()
 
 
 def test_device_capture_opens_applies_reads_and_sends_only_changes() -> None:

@@ -47,6 +47,7 @@ class CameraNode:
         self._lock = threading.Lock()
         self._reopen = Reopener()
         self._controls = ControlReporter()
+        self._said_not_device = False
         self.bridge = ReconfigureBridge(CameraCfgType, [CameraConfig], self._on_config)
 
     def _on_config(self, configs: Any, level: int) -> None:
@@ -98,6 +99,10 @@ class CameraNode:
                     return
                 if isinstance(self._frames, DeviceCapture):
                     self._report_controls(self._frames.control_results, config)
+                elif config.requested_controls and not self._said_not_device:
+                    self._said_not_device = True
+                    rospy.logwarn("camera: %s is not a device: the controls %s do not apply to it"
+                                  % (config.source, ", ".join(config.requested_controls)))
             try:
                 frame = next(self._frames)
             except StopIteration:
