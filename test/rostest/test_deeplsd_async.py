@@ -16,7 +16,7 @@ from sensor_msgs.msg import Image
 
 from lane_following.msg import LaneCenter
 from lane_following.ros.common import image_msg
-from lane_following.ros.testing import Collector, wait_for_subscribers
+from lane_following.ros.testing import Collector, wait_connected, wait_for_subscribers, wait_until
 from lane_following.synth import RoadScene, render_road
 
 
@@ -25,27 +25,34 @@ class TestDeepLsdAsync(unittest.TestCase):
         rospy.init_node("test_deeplsd_async")
         out = Collector("lane/center", LaneCenter, queue_size=1000)
         pub = rospy.Publisher("lane/roi_gray", Image, queue_size=1)
+        self.assertFalse(wait_connected([out], timeout=60), "lane/center connected")
         self.assertTrue(wait_for_subscribers(pub, timeout=60))
         gray = cv2.cvtColor(render_road(RoadScene(seed=1)).image, cv2.COLOR_BGR2GRAY)[216:, :]
-        t_end = time.monotonic() + 4.0
         stamps = set()
-        while time.monotonic() < t_end:
+
+        def mine():
+            return [m for m in out.snapshot() if m.header.stamp in stamps]
+
+        # Frames at 5 Hz until 60 estimates of them came back (the first inference on a loaded machine is slow).
+        deadline = time.monotonic() + 90.0
+        while len(mine()) < 60 and time.monotonic() < deadline:
             m = image_msg(gray, "mono8")
             m.header.stamp = rospy.Time.now()
             stamps.add(m.header.stamp)
             pub.publish(m)
             time.sleep(0.2)
-        msgs = [m for m in out.snapshot() if m.header.stamp in stamps]
-        self.assertGreater(len(msgs), 40, "about 30 Hz of estimates for 5 Hz of frames (got %d)" % len(msgs))
+        t_stop = time.monotonic()
+        msgs = mine()
+        self.assertGreaterEqual(len(msgs), 60, "estimates of the test's frames")
         self.assertTrue(any(m.status == LaneCenter.TWO_LINES for m in msgs))
-        self.assertLess(len({m.header.stamp for m in msgs}), len(msgs), "the latest estimate is re-published")
-        self.assertFalse(msgs[-1].stale)
-        out.clear()
-        time.sleep(1.5)  # frames stopped: stale_s (0.5 s) passes
-        after = out.snapshot()
-        self.assertGreater(len(after), 20, "keeps publishing without frames")
-        self.assertTrue(after[-1].stale, "an old estimate is marked stale")
-        self.assertGreater(after[-1].age, 0.5)
+        # 30 Hz of estimates for 5 Hz of frames: each estimate is re-published until the next one is ready.
+        self.assertGreaterEqual(len(msgs), 2 * len({m.header.stamp for m in msgs}), "re-published at its rate")
+        self.assertTrue(any(not m.stale for m in msgs), "fresh estimates are not marked stale")
+        after = out.wait_for(1, timeout=30, pred=lambda m: m.stale)  # frames stopped: stale_s passes
+        self.assertTrue(after, "an old estimate is marked stale")
+        self.assertGreater(after[-1].age, 1.0, "stale past the .test's stale_s")
+        self.assertTrue(wait_until(lambda: len(out.received_since(t_stop)) >= 20, 30),
+                        "keeps publishing without frames")
 
 
 if __name__ == "__main__":

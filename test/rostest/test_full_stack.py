@@ -9,7 +9,7 @@ import rostest
 from std_msgs.msg import Bool
 
 from lane_following.msg import LaneCenter, SimTruth
-from lane_following.ros.testing import Collector
+from lane_following.ros.testing import Collector, wait_connected
 
 
 class TestFullStack(unittest.TestCase):
@@ -18,6 +18,7 @@ class TestFullStack(unittest.TestCase):
         truth = Collector("sim/truth", SimTruth, queue_size=1000)
         centers = Collector("lane/center", LaneCenter, queue_size=1000)
         enabled = Collector("vehicle/dbw_enabled", Bool)
+        self.assertFalse(wait_connected([truth, centers, enabled], timeout=60), "topics connected")
         first = truth.wait_for(1, timeout=60)
         self.assertTrue(first, "simulator publishes its ground truth")
         d0 = first[0].distance
@@ -26,7 +27,9 @@ class TestFullStack(unittest.TestCase):
         moved = truth.snapshot()[-1].distance - d0
         self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % moved)
         last = truth.snapshot()[-1]
-        self.assertEqual(last.departures, 0, "no lane departure")
+        dep = next((m for m in truth.snapshot() if m.departures > 0), None)
+        self.assertIsNone(dep, "no lane departure (first at %.1f m, cte %.2f m)"
+                          % ((dep.distance - d0, dep.cte) if dep else (0.0, 0.0)))
         self.assertLess(max(abs(m.cte) for m in truth.snapshot()), 1.0)
         self.assertGreater(last.speed, 1.0)
         self.assertTrue(enabled.snapshot() and enabled.snapshot()[-1].data, "DBW engaged")

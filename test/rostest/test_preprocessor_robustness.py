@@ -1,16 +1,18 @@
 #!/usr/bin/env python3
-"""rostest: a burst of malformed images does not kill the preprocessor, and good frames keep flowing
-with their header (stamp, frame_id) unchanged."""
+"""rostest: a burst of malformed images does not kill the preprocessor: each is dropped with a warning and
+nothing is published for it, and good frames keep flowing with their header (stamp, frame_id) unchanged."""
 import sys
-import time
 import unittest
 
 import numpy as np
 import rospy
 import rostest
+from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 
-from lane_following.ros.testing import Collector, wait_for_subscribers
+from lane_following.ros.testing import Collector, wait_connected, wait_for_subscribers, wait_until
+
+NODE = "/preprocessor"
 
 
 def good_frame(seq):
@@ -34,25 +36,34 @@ class TestRobustness(unittest.TestCase):
     def test_malformed_burst_then_good_frames(self):
         rospy.init_node("test_preprocessor_robustness")
         out = Collector("lane/preprocessed", Image)
+        log = Collector("/rosout", Log, queue_size=1000)
         pub = rospy.Publisher("image_raw", Image, queue_size=100)
-        self.assertTrue(wait_for_subscribers(pub))
-        time.sleep(0.5)
+        self.assertFalse(wait_connected([out]), "lane/preprocessed connected")
+        self.assertTrue(wait_until(lambda: log.connected(publishers=[NODE]), 30), "the preprocessor's /rosout")
+        self.assertTrue(wait_for_subscribers(pub, timeout=30))
         for _ in range(20):
             for m in malformed():
                 pub.publish(m)
-                time.sleep(0.005)
-        time.sleep(0.5)
-        self.assertEqual(out.snapshot(), [], "malformed frames must be dropped, not published")
-        for seq in range(10):
-            pub.publish(good_frame(seq))
-            time.sleep(0.05)
-        outs = out.wait_for(5, timeout=10)
-        self.assertGreaterEqual(len(outs), 5, "good frames must keep flowing after the burst")
-        for m in outs:
-            self.assertEqual(m.header.frame_id, "cam_test")
+                rospy.sleep(0.005)
+        self.assertTrue(log.wait_for(1, timeout=20, pred=lambda m: m.name == NODE and m.level >= Log.WARN),
+                        "the preprocessor reports dropped frames")
+        seq = [0]
+
+        def feed_until_five():
+            if len(out.snapshot()) >= 5 or seq[0] > 300:
+                return len(out.snapshot()) >= 5
+            pub.publish(good_frame(seq[0]))
+            seq[0] += 1
+            rospy.sleep(0.05)
+            return False
+
+        self.assertTrue(wait_until(feed_until_five, 30, step=0.0), "good frames must keep flowing after the burst")
+        for m in out.snapshot():  # connected before the burst: every output is a good frame's
+            self.assertEqual(m.header.frame_id, "cam_test", "malformed frames must be dropped, not published")
             self.assertEqual(m.header.stamp.nsecs, 500)
             self.assertGreaterEqual(m.header.stamp.secs, 1000)
             self.assertEqual(m.encoding, "mono8")
+            self.assertEqual((m.height, m.width), (480 - round(0.45 * 480), 640))  # the cfg's default crop
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ import rostest
 from std_msgs.msg import Bool, Empty
 
 from lane_following.msg import SimTruth, SteeringCmd, SteeringReport, UlcCmd
-from lane_following.ros.testing import Collector, wait_for_subscribers
+from lane_following.ros.testing import Collector, wait_connected, wait_for_subscribers
 
 
 class TestSimulatorNode(unittest.TestCase):
@@ -22,6 +22,7 @@ class TestSimulatorNode(unittest.TestCase):
         pub_en = rospy.Publisher("vehicle/enable", Empty, queue_size=1)
         pub_st = rospy.Publisher("vehicle/steering_cmd", SteeringCmd, queue_size=1)
         pub_ulc = rospy.Publisher("vehicle/ulc_cmd", UlcCmd, queue_size=1)
+        self.assertFalse(wait_connected([truth, enabled, report], timeout=60), "the simulator's topics connected")
         for p in (pub_en, pub_st, pub_ulc):
             self.assertTrue(wait_for_subscribers(p, timeout=30))
         self.assertTrue(truth.wait_for(1, timeout=30))
@@ -31,7 +32,7 @@ class TestSimulatorNode(unittest.TestCase):
         while time.monotonic() < t_end:
             pub_st.publish(SteeringCmd(steering_wheel_angle_cmd=0.0, enable=True, cmd_type=SteeringCmd.CMD_ANGLE))
             pub_ulc.publish(UlcCmd(linear_velocity=2.0, enable_pedals=True, pedals_mode=UlcCmd.SPEED_MODE))
-            time.sleep(0.02)
+            time.sleep(0.01)  # 100 Hz: a scheduling hiccup of a loaded machine stays far from the 100 ms timeout
         last = truth.snapshot()[-1]
         self.assertGreater(last.distance - d0, 1.0, "moved along the lane")
         self.assertGreater(last.s, 0.5)
