@@ -18,6 +18,7 @@ import yaml
 
 from lane_following.params import ConfigError
 from lane_following.sim import extract as ex
+from lane_following.sim.mapfile import parse_angle
 
 DATA = Path(os.environ.get("LANE_FOLLOWING_DATA", str(Path(__file__).resolve().parents[2] / ".." / "shared" / "data")))
 LOT_H = DATA / "lot_h"
@@ -228,12 +229,12 @@ def test_map_yaml_parsing(tmp_path):
 
 
 def test_parse_angle():
-    assert ex.parse_angle("deg(90)") == pytest.approx(math.pi / 2)
-    assert ex.parse_angle("rad(0.5)") == pytest.approx(0.5)
-    assert ex.parse_angle(1.25) == 1.25
+    assert parse_angle("deg(90)") == pytest.approx(math.pi / 2)
+    assert parse_angle("rad(0.5)") == pytest.approx(0.5)
+    assert parse_angle(1.25) == 1.25
     for bad in ("north", "deg(x)", True, None, "nan"):
         with pytest.raises(ex.MapFileError):
-            ex.parse_angle(bad)
+            parse_angle(bad)
 
 
 def test_similarity_fit_recovers_transform():

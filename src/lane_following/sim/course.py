@@ -33,24 +33,18 @@ lanes.yaml, start: {...}}``.
 """
 from __future__ import annotations
 
-import ast
 import functools
 import math
-import operator
 import os
 import re
-from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
+from typing import Any, Dict, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
-import yaml
 
-from lane_following.sim import paint
+from lane_following.sim import mapfile, paint
 from lane_following.sim.geometry import Lane, LaneError, polygon_area
-
-
-class CourseError(ValueError):
-    """A malformed map/centreline/course file or an invalid course definition."""
+from lane_following.sim.mapfile import CourseError, map_frame_from_yaml, parse_angle, read_yaml_mapping
 
 
 # --------------------------------------------------------------------------
@@ -548,138 +542,31 @@ def lot_h_replica(seed: int = 0, ppm: float = 50.0, stop_bars: bool = False) -> 
 # Loading Gazelle-Sim maps and our centreline / course YAML
 # --------------------------------------------------------------------------
 
-_ANGLE_RE = re.compile(r"^\s*(deg|rad)\s*\((.*)\)\s*$")
-_BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
-           ast.Pow: operator.pow}
-
-
-def _eval_arith(text: str) -> float:
-    """Evaluate a numeric expression of numbers, ``pi``, ``+ - * / **`` and parentheses (nothing else)."""
-    try:
-        tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError:
-        raise CourseError("not a numeric expression: %r" % text) from None
-
-    def ev(node: ast.AST) -> float:
-        if isinstance(node, ast.Expression):
-            return ev(node.body)
-        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
-                and not isinstance(node.value, bool):
-            return float(node.value)
-        if isinstance(node, ast.Name) and node.id == "pi":
-            return math.pi
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
-            v = ev(node.operand)
-            return -v if isinstance(node.op, ast.USub) else v
-        if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
-            try:
-                return float(_BINOPS[type(node.op)](ev(node.left), ev(node.right)))
-            except (ZeroDivisionError, OverflowError):
-                raise CourseError("numeric expression %r does not evaluate" % text) from None
-        raise CourseError("unsupported element in numeric expression %r" % text)
-
-    return ev(tree)
-
-
-def parse_angle(value: Any) -> float:
-    """An angle as ROS parameter files write it -> radians.
-
-    Accepts a number (radians, as rosparam does), ``'deg(45)'``, ``'rad(0.785)'``, ``'rad(pi/4)'`` or a
-    numeric string (radians).
-
-    Raises:
-        CourseError: anything else, or a non-finite result.
-    """
-    if isinstance(value, bool):
-        raise CourseError("angle must be a number or 'deg(...)'/'rad(...)', got %r" % (value,))
-    if isinstance(value, (int, float)):
-        out = float(value)
-    elif isinstance(value, str):
-        m = _ANGLE_RE.match(value)
-        if m:
-            v = _eval_arith(m.group(2))
-            out = math.radians(v) if m.group(1) == "deg" else v
-        else:
-            out = _eval_arith(value)
-    else:
-        raise CourseError("angle must be a number or 'deg(...)'/'rad(...)', got %r" % (value,))
-    if not math.isfinite(out):
-        raise CourseError("angle %r is not finite" % (value,))
-    return out
-
-
-def _read_yaml(path: str) -> Dict[str, Any]:
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            data = yaml.safe_load(fh)
-    except OSError as exc:
-        raise CourseError("cannot read %s: %s" % (path, exc.strerror or exc)) from None
-    except yaml.YAMLError as exc:
-        raise CourseError("%s is not valid YAML: %s" % (path, str(exc).splitlines()[0])) from None
-    if not isinstance(data, dict):
-        raise CourseError("%s must hold a YAML mapping, got %s" % (path, type(data).__name__))
-    return data
-
-
-def _number(data: Mapping[str, Any], key: str, where: str, positive: bool = False) -> float:
-    if key not in data:
-        raise CourseError("%s: missing key %r" % (where, key))
-    val = data[key]
-    if isinstance(val, str):
-        try:
-            val = _eval_arith(val)
-        except CourseError:
-            raise CourseError("%s: %s must be a number, got %r" % (where, key, data[key])) from None
-    if isinstance(val, bool) or not isinstance(val, (int, float)) or not math.isfinite(float(val)):
-        raise CourseError("%s: %s must be a finite number, got %r" % (where, key, data[key]))
-    if positive and float(val) <= 0:
-        raise CourseError("%s: %s must be > 0, got %r" % (where, key, val))
-    return float(val)
-
-
 def _find_file(directory: str, name: str) -> str:
-    """``name`` relative to ``directory``; falls back to a case-insensitive match (maps written on
-    case-insensitive file systems name 'reu24.JPG' for 'reu24.jpg')."""
-    path = name if os.path.isabs(name) else os.path.join(directory, name)
-    if os.path.isfile(path):
-        return path
-    folder, base = os.path.split(path)
-    try:
-        for entry in os.listdir(folder or "."):
-            if entry.lower() == base.lower() and os.path.isfile(os.path.join(folder, entry)):
-                return os.path.join(folder, entry)
-    except OSError:
-        pass
-    raise CourseError("file %s not found" % path)
-
-
-def map_frame_from_yaml(data: Mapping[str, Any], where: str) -> Tuple[float, float, float, float]:
-    """``(pixels_per_meter, x_center_img, y_center_img, north_angle_rad)`` of a Gazelle-Sim map mapping."""
-    ppm = _number(data, "pixels_per_meter", where, positive=True)
-    xc = _number(data, "x_center_img", where)
-    yc = _number(data, "y_center_img", where)
-    north = parse_angle(data.get("north_angle", 0.0)) if "north_angle" in data else \
-        math.radians(_number(data, "north_angle_deg", where)) if "north_angle_deg" in data else 0.0
-    return ppm, xc, yc, north
+    """``name`` relative to ``directory`` (case-insensitive fallback, see :func:`mapfile.find_file`)."""
+    path = mapfile.find_file(directory, name)
+    if os.path.isdir(path):
+        raise CourseError("%s is a directory, not a file" % path)
+    if not os.path.isfile(path):
+        raise CourseError("file %s not found" % path)
+    return path
 
 
 def load_map_yaml(path: str) -> GroundMap:
-    """Load a Gazelle-Sim map: a yaml with ``field_image_file``, ``pixels_per_meter``, ``x_center_img``,
-    ``y_center_img`` and ``north_angle`` (a number in rad or ``'deg(45)'``), and its image.
+    """Load a Gazelle-Sim map (read by :func:`lane_following.sim.mapfile.read_map_yaml`) and its image.
 
     Raises:
         CourseError: missing keys, bad values, a missing or unreadable image.
     """
-    data = _read_yaml(path)
-    if "field_image_file" not in data or not isinstance(data["field_image_file"], str):
-        raise CourseError("%s: missing field_image_file (not a Gazelle-Sim map yaml)" % path)
-    ppm, xc, yc, north = map_frame_from_yaml(data, path)
-    img_path = _find_file(os.path.dirname(os.path.abspath(path)), data["field_image_file"])
-    img = cv2.imread(img_path, cv2.IMREAD_COLOR)
+    info = mapfile.read_map_yaml(path)
+    if not os.path.isfile(info.image_path):
+        raise CourseError("%s: image file %s not found" % (path, info.image_path))
+    img = cv2.imread(info.image_path, cv2.IMREAD_COLOR)
     if img is None:
-        raise CourseError("%s: cannot decode image %s" % (path, img_path))
+        raise CourseError("%s: cannot decode image %s" % (path, info.image_path))
     name = os.path.splitext(os.path.basename(path))[0]
-    return GroundMap(img, ppm, xc, yc, north, name=name)
+    return GroundMap(img, info.pixels_per_meter, info.x_center_img, info.y_center_img, info.north_angle_rad,
+                     name=name)
 
 
 _FRAME_RE = re.compile(r"map image frame of\s+(.+?)\s*$")
@@ -696,7 +583,7 @@ def load_centerlines(path: str) -> Tuple[Dict[str, Any], Dict[str, Lane]]:
     Raises:
         CourseError: malformed file or lanes.
     """
-    data = _read_yaml(path)
+    data = read_yaml_mapping(path)
     lanes_data = data.get("lanes")
     if not isinstance(lanes_data, dict) or not lanes_data:
         raise CourseError("%s: 'lanes' must be a non-empty mapping of lane name -> {direction, points}" % path)
@@ -757,7 +644,7 @@ def load_course(path: str, centerline: Optional[str] = None) -> Course:
         CourseError: unreadable/malformed files, a map and centrelines in different frames, no lanes.
     """
     path = os.fspath(path)
-    data = _read_yaml(path)
+    data = read_yaml_mapping(path)
     base = os.path.dirname(os.path.abspath(path))
     if "field_image_file" in data:
         if centerline is None:

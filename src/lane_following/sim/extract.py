@@ -23,7 +23,8 @@ derives them from the paint itself, so the shipped ``config/courses/lot_h_real.y
    the horizontal line through the course centre on its -x side.
 
 Coordinates: the map frame of Gazelle-Sim maps (``x = (u - x_center_img) / ppm``,
-``y = (y_center_img - v) / ppm``, metres, y up).  ROS-free; the only I/O is in the file helpers (the CLI,
+``y = (y_center_img - v) / ppm``, metres, y up), read by :func:`lane_following.sim.mapfile.read_map_yaml`, the
+same reader the simulator's courses use.  ROS-free; the only I/O is in the file helpers (the CLI,
 ``lanefollow course extract``, is in ``lane_following.cli.cmd_course``).
 """
 from __future__ import annotations
@@ -38,6 +39,7 @@ import cv2
 import numpy as np
 
 from lane_following.params import ConfigError
+from lane_following.sim.mapfile import MapFileError, MapInfo, read_map_yaml, read_yaml
 
 # Lap lengths quoted in the paper (section VIII), metres, for the comparison table.
 PAPER_LAP_LENGTH_M = {"outer": 97.54, "inner": 78.67}
@@ -48,10 +50,6 @@ DRIVING_DIRECTION = {"outer": "ccw", "inner": "cw"}
 
 class ExtractionError(ValueError):
     """The photo does not show the expected paint (no three nested loops, blank image, ...)."""
-
-
-class MapFileError(ValueError):
-    """A map YAML, waypoint file or course YAML is missing, malformed or inconsistent."""
 
 
 # --------------------------------------------------------------------------
@@ -101,7 +99,7 @@ class ExtractConfig:
     smooth_sigma_m: float = 0.3
     spacing_m: float = 0.5
 
-    _RANGES = {  # name: (lo, hi), inclusive
+    RANGES = {  # name: (lo, hi), inclusive
         "work_ppm": (5.0, 200.0), "tophat_m": (0.1, 2.0), "min_contrast": (1, 255),
         "min_lightness": (0, 255), "max_chroma": (1.0, 200.0), "close_m": (0.0, 0.5),
         "min_blob_m2": (0.0, 10.0), "spur_m": (0.0, 5.0), "min_stroke_m": (0.0, 10.0),
@@ -119,121 +117,12 @@ class ExtractConfig:
                 raise ConfigError("ExtractConfig.%s must be an int, got %r" % (f.name, value))
             if not math.isfinite(value):
                 raise ConfigError("ExtractConfig.%s must be finite, got %r" % (f.name, value))
-            lo, hi = self._RANGES[f.name]
+            lo, hi = self.RANGES[f.name]
             if not lo <= value <= hi:
                 raise ConfigError("ExtractConfig.%s=%r is outside [%r, %r]" % (f.name, value, lo, hi))
 
     def as_dict(self) -> Dict[str, Any]:
         return dataclasses.asdict(self)
-
-
-# --------------------------------------------------------------------------
-# Map files
-# --------------------------------------------------------------------------
-
-@dataclasses.dataclass(frozen=True)
-class MapInfo:
-    """A Gazelle-Sim map YAML: the photo and its pixel <-> metre frame.
-
-    Attributes:
-        image_path: the photo (``field_image_file`` resolved against the YAML's folder).
-        pixels_per_meter: px/m.
-        x_center_img, y_center_img: pixel (u, v) of the map origin.
-        north_angle_rad: ``north_angle`` of the YAML, rad (not used by the extraction itself).
-        yaml_name: base name of the map YAML (for provenance in the written course).
-    """
-
-    image_path: str
-    pixels_per_meter: float
-    x_center_img: float
-    y_center_img: float
-    north_angle_rad: float = 0.0
-    yaml_name: str = ""
-
-    @property
-    def north_angle_deg(self) -> float:
-        return math.degrees(self.north_angle_rad)
-
-    def pixel_to_world(self, uv: np.ndarray) -> np.ndarray:
-        """(N, 2) float pixel (u right, v down) -> (N, 2) float64 metres (x right, y up)."""
-        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        return np.stack([(uv[:, 0] - self.x_center_img) / self.pixels_per_meter,
-                         (self.y_center_img - uv[:, 1]) / self.pixels_per_meter], axis=1)
-
-    def world_to_pixel(self, xy: np.ndarray) -> np.ndarray:
-        """(N, 2) metres -> (N, 2) float64 pixels (inverse of :meth:`pixel_to_world`)."""
-        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        return np.stack([xy[:, 0] * self.pixels_per_meter + self.x_center_img,
-                         self.y_center_img - xy[:, 1] * self.pixels_per_meter], axis=1)
-
-
-def parse_angle(value: Any) -> float:
-    """A Gazelle-Sim angle (``deg(45)``, ``rad(0.7)`` or a number in radians) -> radians."""
-    if isinstance(value, bool):
-        raise MapFileError("angle must be a number or deg(...)/rad(...), got %r" % (value,))
-    if isinstance(value, (int, float)):
-        out = float(value)
-    elif isinstance(value, str):
-        text = value.strip().lower()
-        try:
-            if text.startswith("deg(") and text.endswith(")"):
-                out = math.radians(float(text[4:-1]))
-            elif text.startswith("rad(") and text.endswith(")"):
-                out = float(text[4:-1])
-            else:
-                out = float(text)
-        except ValueError:
-            raise MapFileError("cannot parse angle %r (expected deg(X), rad(X) or a number)" % value) from None
-    else:
-        raise MapFileError("angle must be a number or deg(...)/rad(...), got %r" % (value,))
-    if not math.isfinite(out):
-        raise MapFileError("angle %r is not finite" % (value,))
-    return out
-
-
-def _load_yaml(path: str) -> Any:
-    import yaml  # PyYAML comes from Debian (a rospy dependency); imported lazily, the core math needs none
-
-    try:
-        with open(path, "r") as fh:
-            return yaml.safe_load(fh)
-    except yaml.YAMLError as exc:
-        raise MapFileError("%s is not valid YAML: %s" % (path, exc)) from None
-
-
-def _positive_number(data: Mapping[str, Any], key: str, path: str, positive: bool = False) -> float:
-    if key not in data:
-        raise MapFileError("%s: missing key %r" % (path, key))
-    value = data[key]
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise MapFileError("%s: %s must be a finite number, got %r" % (path, key, value))
-    if positive and value <= 0:
-        raise MapFileError("%s: %s must be > 0, got %r" % (path, key, value))
-    return float(value)
-
-
-def read_map_yaml(path: str) -> MapInfo:
-    """Read a Gazelle-Sim map YAML (``field_image_file``, ``pixels_per_meter``, ``x_center_img``,
-    ``y_center_img``, optional ``north_angle``).
-
-    Raises:
-        MapFileError: missing file or key, non-numeric or non-positive scale.
-    """
-    if not os.path.isfile(path):
-        raise MapFileError("map YAML %s does not exist" % path)
-    data = _load_yaml(path)
-    if not isinstance(data, dict):
-        raise MapFileError("%s: expected a mapping at top level" % path)
-    image = data.get("field_image_file")
-    if not isinstance(image, str) or not image:
-        raise MapFileError("%s: missing or empty field_image_file" % path)
-    image_path = image if os.path.isabs(image) else os.path.join(os.path.dirname(os.path.abspath(path)), image)
-    return MapInfo(image_path=image_path,
-                   pixels_per_meter=_positive_number(data, "pixels_per_meter", path, positive=True),
-                   x_center_img=_positive_number(data, "x_center_img", path),
-                   y_center_img=_positive_number(data, "y_center_img", path),
-                   north_angle_rad=parse_angle(data.get("north_angle", 0.0)),
-                   yaml_name=os.path.basename(path))
 
 
 # --------------------------------------------------------------------------
@@ -957,6 +846,8 @@ def extract_from_image(image: np.ndarray, map_info: MapInfo,
 
 def read_image(path: str) -> np.ndarray:
     """Read a photo as (H, W, 3) uint8 BGR; raises :class:`MapFileError` when missing or unreadable."""
+    if os.path.isdir(path):
+        raise MapFileError("image %s is a directory" % path)
     if not os.path.isfile(path):
         raise MapFileError("image %s does not exist" % path)
     image = cv2.imread(path, cv2.IMREAD_COLOR)
@@ -1046,7 +937,7 @@ def write_csv(path: str, ex: Extraction) -> None:
 
 def read_course_lanes(path: str) -> Dict[str, np.ndarray]:
     """``{lane: (N, 2) float64 metres}`` from a course YAML in our format (validated)."""
-    data = _load_yaml(path)
+    data = read_yaml(path)
     if not isinstance(data, dict) or not isinstance(data.get("lanes"), dict):
         raise MapFileError("%s: expected a mapping with 'lanes'" % path)
     out = {}
@@ -1066,9 +957,11 @@ def read_course_lanes(path: str) -> Dict[str, np.ndarray]:
 
 def load_waypoints(path: str) -> np.ndarray:
     """The ``waypoints:`` list of a Gazelle-Sim waypoint YAML as (N, 2) float64 (x/y m or lat/lon deg)."""
+    if os.path.isdir(path):
+        raise MapFileError("waypoint file %s is a directory" % path)
     if not os.path.isfile(path):
         raise MapFileError("waypoint file %s does not exist" % path)
-    data = _load_yaml(path)
+    data = read_yaml(path)
     if not isinstance(data, dict) or "waypoints" not in data:
         raise MapFileError("%s: no 'waypoints' list" % path)
     try:
