@@ -1,4 +1,4 @@
-"""ROS-mode trial and latency benchmark, the ROS-free parts (lane_following.evaluation.ros_trial).
+"""ROS-mode trial and latency benchmark, the ROS-free parts (evaluation.attempt, .ros_trial, .latency, .processes).
 
 Bags are written here with rosbags from the repository's own msg/ definitions, with known laps, lap times,
 cross-track errors and processing times; no ROS master is involved.
@@ -17,23 +17,17 @@ from typing import Any, List, Optional
 import numpy as np
 import pytest
 
+from lane_following.evaluation.attempt import AttemptJudge, TruthSample, time_limit_s
 from lane_following.evaluation.bagread import BagReadError
-from lane_following.evaluation.ros_trial import (
-    AttemptJudge,
-    ManagedProcess,
-    RosModeError,
-    RosTrialResult,
-    TruthSample,
+from lane_following.evaluation.latency import (
     cpu_percent,
     match_lane_to_steering,
     parse_proc_stat_cpu_s,
-    plan_from_args,
     process_cpu_s,
-    ros_environment,
-    score_bag,
     summarize_ms,
-    time_limit_s,
 )
+from lane_following.evaluation.processes import ManagedProcess, RosModeError, ros_environment
+from lane_following.evaluation.ros_trial import RosTrialResult, plan_from_args, score_bag
 from lane_following.evaluation.trial import Attempt, TrialError, TrialResult
 
 REPO = Path(__file__).resolve().parents[2]

@@ -12,6 +12,8 @@ import pytest
 
 from lane_following.detectors.base import LaneDetector, LaneEstimate
 from lane_following.evaluation.study import StudyPlan, markdown_report, plan_jobs, summarize
+from lane_following.evaluation import attempt as attempt_mod
+from lane_following.evaluation import trial as trial_mod
 from lane_following.evaluation.trial import TrialError, TrialSetup, run_trial
 from lane_following.params import ConfigBase
 from lane_following.presets import load_preset
@@ -58,6 +60,29 @@ def test_blind_detector_fails_every_attempt() -> None:
     assert d["laps_completed"] == 0
     assert all(a["end_reason"] == "stopped" for a in d["attempt_log"])
     assert d["status_counts"] == {"NO_LINES": sum(d["status_counts"].values())}
+
+
+def test_lock_step_attempts_are_ended_by_the_shared_judge(monkeypatch) -> None:
+    """Table I rests on one set of rules: the lock-step trial feeds the same AttemptJudge as ROS mode."""
+    judges = []
+
+    class Recording(attempt_mod.AttemptJudge):
+        def __init__(self, *args, **kwargs) -> None:
+            super().__init__(*args, **kwargs)
+            judges.append(self)
+
+    monkeypatch.setattr(trial_mod, "AttemptJudge", Recording)
+    setup = TrialSetup(algorithm="blind", lane="inner", laps=1, attempts=1, latency_ms=5.0, record_signals=False)
+    res = run_trial(setup, detector_factory=_Blind)
+    assert len(judges) == 1
+    judge, final = judges[0], res.final
+    assert judge.end_reason == final.end_reason == "stopped"
+    assert judge.end_t == pytest.approx(final.duration_s)
+    assert judge.motion_t is not None  # it drove off, then the lane-lost stop held it still for STOP_TIME
+    assert judge.end_t - judge._slow_since > attempt_mod.STOP_TIME
+    assert judge.startup_timeout == attempt_mod.LOCKSTEP_STARTUP_TIMEOUT_S
+    lane_len = trial_mod.make_course("lot_h_replica").lanes["inner"].length_m
+    assert judge.time_limit == pytest.approx(attempt_mod.time_limit_s(1, lane_len, 1.5, setup.time_limit_factor))
 
 
 def test_fixed_latency_trial_is_deterministic() -> None:

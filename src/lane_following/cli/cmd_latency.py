@@ -43,7 +43,7 @@ def register(sub: Any) -> None:
 
 
 def _run_phase(algorithm: str, phase: str, args: argparse.Namespace, out_dir: str) -> Dict[str, Any]:
-    from lane_following.evaluation.ros_trial import ManagedProcess, free_port, master_uri, ros_environment
+    from lane_following.evaluation.processes import ManagedProcess, free_port, master_uri, ros_environment
 
     port = free_port()
     env = ros_environment()

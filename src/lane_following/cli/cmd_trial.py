@@ -144,11 +144,23 @@ def _run_one(args: Any, lane: str, laps: int, quiet: bool = False) -> Any:
             bar.close()
 
 
+def _run_ros(args: Any) -> Any:
+    """ROS mode: the arguments are checked before rospy is imported (a bad value fails fast, without ROS)."""
+    from lane_following.evaluation.processes import RosModeError
+    from lane_following.evaluation.ros_trial import plan_from_args
+
+    plan = plan_from_args(args)
+    try:
+        from lane_following.ros import trial_runner
+    except ImportError as exc:
+        raise RosModeError("ROS mode needs rospy and the built catkin workspace (%s): run scripts/lanefollow, or "
+                           "source .ws/devel/setup.bash first" % exc) from None
+    return trial_runner.run_ros_trial(plan, quiet=bool(args.json))
+
+
 def run_trial_cmd(args: Any) -> int:
     if args.ros:
-        from lane_following.evaluation.ros_trial import run_ros_trial
-
-        result = run_ros_trial(args)
+        result = _run_ros(args)
     else:
         result = _run_one(args, args.lane, args.laps, quiet=args.json)
     d = result.to_dict() if hasattr(result, "to_dict") else result

@@ -241,6 +241,8 @@ def read_bag(path: str, time_base: str = "auto") -> BagSignals:
         from rosbags.typesys import Stores, get_typestore
     except ImportError as exc:  # pragma: no cover - rosbags is a pinned dependency
         raise BagReadError("the rosbags library is needed to read bags (%s)" % exc) from None
+    if os.path.isdir(path):
+        raise BagReadError("%s: is a directory, not a bag" % path)
     if not os.path.isfile(path):
         raise BagReadError("%s: no such file" % path)
     store = get_typestore(Stores.ROS1_NOETIC)

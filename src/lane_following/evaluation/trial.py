@@ -7,8 +7,9 @@ DBW interface.  Each frame's estimate reaches the controller only after the fram
 (measured on this machine, or a fixed ``latency_ms``), and frames that arrive while the detector is still busy
 are dropped (the nodes take the newest frame only), so a slow detector steers late and less often exactly as it
 would on the car; the controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane departure (any
-wheel over a lane boundary), a stop, or the time limit; ``attempts`` retries with a new start point and
-seed, and the number needed is the paper's Table I entry.
+wheel over a lane boundary), a stop, or the time limit, judged by the same
+:class:`~lane_following.evaluation.attempt.AttemptJudge` as a ROS-mode trial; ``attempts`` retries with a new
+start point and seed, and the number needed is the paper's Table I entry.
 
 Deterministic for a seed when ``latency_ms`` is fixed; with measured latency the timing noise of the
 machine enters through the delays only.
@@ -18,25 +19,24 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Tuple
 
 import numpy as np
 
 from lane_following.control.controller import Event, VehicleControllerConfig, VehicleControllerCore
 from lane_following.detectors.base import LaneDetector, LaneEstimate, create
+from lane_following.evaluation.attempt import (
+    LOCKSTEP_STARTUP_TIMEOUT_S,
+    AttemptJudge,
+    TrialError,
+    TruthSample,
+    time_limit_s,
+)
 from lane_following.preprocess import PreprocessConfig, Preprocessor
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
 
 DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
 PHYSICS_DT = 0.01  # s: simulation step (the controller's timer runs on it)
-STOP_SPEED = 0.05  # m/s: below this for STOP_TIME after the start counts as a stop
-STOP_TIME = 3.0  # s
-START_GRACE = 5.0  # s: a stop is not judged before this (the vehicle is still accelerating)
-
-
-class TrialError(ValueError):
-    """A bad trial request (unknown lane or algorithm, laps < 1...)."""
-
 
 @dataclass(frozen=True)
 class Attempt:
@@ -214,7 +214,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     for ev in ctrl.set_config(ctrl_cfg):  # drive_on: false -> true, as from rqt_reconfigure
         if ev is Event.ENABLE:
             sim.enable()
-    time_limit = setup.time_limit_factor * setup.laps * lane_len / speed + 20.0
+    judge = AttemptJudge(setup.laps, time_limit_s(setup.laps, lane_len, speed, setup.time_limit_factor),
+                         startup_timeout=LOCKSTEP_STARTUP_TIMEOUT_S)
     pending: List[Tuple[float, float, LaneEstimate]] = []  # (arrival time, capture stamp, estimate)
     frame_ms: List[float] = []
     status_counts: Dict[str, int] = {}
@@ -226,14 +227,13 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     imu_wz: List[float] = []
     gps: List[Tuple[float, float, float]] = []
     abs_cte_sum, n_cte, top_speed = 0.0, 0, 0.0
-    slow_since: Optional[float] = None
-    end_reason = "timeout"
+    end_reason: Optional[str] = None
     next_timer = 0.0
     busy_until = 0.0  # s: the detector is processing a frame until then
     dropped = 0  # frames that came while the detector was busy
     last_progress = -1.0
     truth = sim.truth
-    while sim.t < time_limit:
+    while end_reason is None:
         t = sim.t
         if sim.frame_due:
             frame = sim.render()
@@ -276,20 +276,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
                 imu_wz.append(s.angular_velocity_z)
             for g in sim.gps():
                 gps.append((g.t, g.latitude, g.longitude))
-        if truth.departed:
-            end_reason = "departure"
-            break
-        if truth.laps >= setup.laps:
-            end_reason = "completed"
-            break
-        if truth.t > START_GRACE and st.speed < STOP_SPEED:
-            slow_since = truth.t if slow_since is None else slow_since
-            if truth.t - slow_since > STOP_TIME:
-                end_reason = "stopped"
-                break
-        else:
-            slow_since = None
-        if progress is not None:
+        end_reason = judge.update(TruthSample.from_state(truth, st.speed))
+        if progress is not None and end_reason is None:
             frac = min(1.0, truth.progress / (setup.laps * lane_len)) if lane_len > 0 else 0.0
             if frac - last_progress >= 0.01:
                 last_progress = frac
@@ -352,6 +340,3 @@ def as_jsonable(obj: Any) -> Any:
         return obj.item()
     return obj
 
-
-def summarize_many(results: Sequence[TrialResult]) -> List[Dict[str, Any]]:
-    return [trial_summary_row(r) for r in results]

@@ -12,7 +12,7 @@ Two measurements (``~mode``), each written as JSON when done:
     stamp includes exposure and transfer.  Pairing error: a heartbeat re-send published just before the
     controller handled the LaneCenter, yet received here after the LaneCenter, is taken for the response; that
     sample then reads short by at most the delivery skew of the two connections (well below 1 ms here;
-    :func:`~lane_following.evaluation.ros_trial.match_lane_to_steering`).  This node's own delivery delay
+    :func:`~lane_following.evaluation.latency.match_lane_to_steering`).  This node's own delivery delay
     (one small message, subscribed with TCP_NODELAY) is included.
 ``step`` (open loop, no simulator), a black-box step response that trusts no stamps: this node is the camera.
     It publishes frames rendered by :func:`lane_following.synth.render_road` with the lane centre left of the
@@ -56,7 +56,7 @@ import rospy
 from sensor_msgs.msg import Image
 from std_msgs.msg import Empty, String
 
-from lane_following.evaluation.ros_trial import (
+from lane_following.evaluation.latency import (
     cpu_percent,
     match_lane_to_steering,
     process_cpu_s,

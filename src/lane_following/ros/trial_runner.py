@@ -9,7 +9,7 @@ Per attempt, on a private ROS master (a free port, so several runs and teammates
    attempt's start arc length and seed go to the parameter server first (``/simulator/start_s``,
    ``/simulator/seed``; the simulator's dynamic_reconfigure server reads them at start);
 3. this process, a rospy node ``/trial_runner``, watches ``sim/truth`` with
-   :class:`~lane_following.evaluation.ros_trial.AttemptJudge`: a lane departure, the laps done, a stop or the
+   :class:`~lane_following.evaluation.attempt.AttemptJudge`: a lane departure, the laps done, a stop or the
    time limit ends the attempt;
 4. recorder and launch are stopped (SIGINT: the bag is closed, the nodes run their shutdown hooks) and the bag
    is scored by :func:`~lane_following.evaluation.ros_trial.score_bag` with the same rules.
@@ -43,22 +43,22 @@ import numpy as np
 import rosgraph
 import rospy
 
-from lane_following.evaluation.ros_trial import (
+from lane_following.evaluation.attempt import (
     STARTUP_TIMEOUT_S,
     AttemptJudge,
-    BagScore,
+    TrialError,
+    TruthSample,
+    time_limit_s,
+)
+from lane_following.evaluation.processes import (
     ManagedProcess,
     RosModeError,
-    RosTrialPlan,
-    RosTrialResult,
-    TruthSample,
     free_port,
     master_uri,
     ros_environment,
-    score_bag,
-    time_limit_s,
     wait_for_master,
 )
+from lane_following.evaluation.ros_trial import BagScore, RosTrialPlan, RosTrialResult, score_bag
 from lane_following.msg import SimTruth
 
 RECORD_TOPICS = ("/sim/truth", "/lane/center", "/vehicle/imu/data_raw", "/vehicle/gps/fix", "/vehicle/steering_cmd",
@@ -97,7 +97,7 @@ class TruthMonitor:
                 return
             try:
                 sample = TruthSample.from_msg(msg)
-            except RosModeError as exc:
+            except TrialError as exc:
                 self.error = str(exc)
                 return
             self.count += 1
