@@ -6,14 +6,17 @@ from.  Bags are read with the pure-Python ``rosbags`` library (no ROS install
 needed) and decoded with :mod:`lane_following.imgmsg`.
 
 Every frame comes out as ``(H, W, 3) uint8`` BGR.  Anything that cannot be read
-raises :class:`FrameSourceError` (a ``ValueError``) naming the path.
+raises :class:`FrameSourceError` (a ``ValueError``) naming the path.  A video that
+ends before the frame count its container declares (``CAP_PROP_FRAME_COUNT``) is
+truncated: an error naming the frames read and expected, unless the caller allows
+it (then a :class:`Truncation` is passed to ``on_truncated``).
 """
 from __future__ import annotations
 
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Iterable, Iterator, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -25,6 +28,7 @@ __all__ = [
     "Frame",
     "FrameSourceError",
     "IMAGE_EXTENSIONS",
+    "Truncation",
     "VIDEO_EXTENSIONS",
     "input_kind",
     "iter_frames",
@@ -37,6 +41,9 @@ IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", "
 VIDEO_EXTENSIONS = (".mp4", ".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv")
 BAG_EXTENSIONS = (".bag",)
 IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")  # rosbags' normalised names
+# A container whose frame count is estimated from duration x frame rate may be off by one: a shortfall of this
+# many frames is not reported as truncation.
+FRAME_COUNT_SLACK = 1
 
 
 class FrameSourceError(ValueError):
@@ -59,6 +66,25 @@ class Frame:
     index: int
     image: np.ndarray
     stamp: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class Truncation:
+    """A video that ended early.
+
+    Attributes:
+        source: the video file.
+        frames_read: frames decoded.
+        frames_expected: the container's frame count (``CAP_PROP_FRAME_COUNT``).
+    """
+
+    source: str
+    frames_read: int
+    frames_expected: int
+
+    def message(self) -> str:
+        return "%s: video truncated or damaged: read %d of %d frames (the container's frame count)" % (
+            self.source, self.frames_read, self.frames_expected)
 
 
 def list_images(folder: str) -> List[str]:
@@ -95,7 +121,9 @@ def input_kind(path: str) -> str:
                            % (path, ext, "/".join(IMAGE_EXTENSIONS), "/".join(VIDEO_EXTENSIONS)))
 
 
-def iter_frames(inputs: Sequence[str], loop: bool = False, topic: Optional[str] = None) -> Iterator[Frame]:
+def iter_frames(inputs: Sequence[str], loop: bool = False, topic: Optional[str] = None,
+                allow_truncated: bool = False,
+                on_truncated: Optional[Callable[[Truncation], None]] = None) -> Iterator[Frame]:
     """Frames of every input, in order.
 
     Inputs are checked (existence, type) when this is called, so a typo fails at
@@ -107,6 +135,11 @@ def iter_frames(inputs: Sequence[str], loop: bool = False, topic: Optional[str] 
         loop: start again from the first input after the last (forever).
         topic: the bag topic to read (sensor_msgs/Image or CompressedImage); None =
             the bag's only image topic.  Ignored for other inputs.
+        allow_truncated: a video with fewer frames than its container declares is
+            used as far as it goes (else :class:`FrameSourceError` once its last
+            frame was yielded).
+        on_truncated: with ``allow_truncated``, called with the :class:`Truncation`
+            of each such video (the caller reports it).
 
     Returns:
         An iterator of :class:`Frame`.
@@ -114,17 +147,19 @@ def iter_frames(inputs: Sequence[str], loop: bool = False, topic: Optional[str] 
     Raises:
         FrameSourceError: no inputs, a missing path, an unknown extension (here); an
             unreadable or corrupt file, an empty folder/video/topic, a missing or
-            ambiguous topic (while iterating).
+            ambiguous topic, a truncated video without ``allow_truncated`` (while
+            iterating).
     """
     if isinstance(inputs, str):
         inputs = [inputs]
     if not inputs:
         raise FrameSourceError("no inputs given")
     plan = [(str(p), input_kind(str(p))) for p in inputs]
-    return _generate(plan, loop, topic)
+    return _generate(plan, loop, topic, allow_truncated, on_truncated)
 
 
-def _generate(plan: List[Tuple[str, str]], loop: bool, topic: Optional[str]) -> Iterator[Frame]:
+def _generate(plan: List[Tuple[str, str]], loop: bool, topic: Optional[str], allow_truncated: bool,
+              on_truncated: Optional[Callable[[Truncation], None]]) -> Iterator[Frame]:
     while True:
         produced = 0
         for path, kind in plan:
@@ -133,7 +168,7 @@ def _generate(plan: List[Tuple[str, str]], loop: bool, topic: Optional[str]) -> 
             elif kind == "image":
                 source = iter([Frame(path, 0, read_image(path), None)])
             elif kind == "video":
-                source = _video_frames(path)
+                source = _video_frames(path, allow_truncated, on_truncated)
             else:
                 source = _bag_frames(path, topic)
             for frame in source:
@@ -167,7 +202,8 @@ def _folder_frames(folder: str) -> Iterator[Frame]:
         yield Frame(path, i, read_image(path), None)
 
 
-def _video_frames(path: str) -> Iterator[Frame]:
+def _video_frames(path: str, allow_truncated: bool = False,
+                  on_truncated: Optional[Callable[[Truncation], None]] = None) -> Iterator[Frame]:
     cap = cv2.VideoCapture(path)
     try:
         if not cap.isOpened():
@@ -182,8 +218,16 @@ def _video_frames(path: str) -> Iterator[Frame]:
                 image = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
             yield Frame(path, index, image, stamp)
             index += 1
+        expected = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)  # 0 or negative: the container does not say
         if index == 0:
-            raise FrameSourceError("%s: video has no decodable frames" % path)
+            raise FrameSourceError("%s: video has no decodable frames%s"
+                                   % (path, " (its container declares %d)" % expected if expected > 0 else ""))
+        if expected - index > FRAME_COUNT_SLACK:
+            cut = Truncation(path, index, expected)
+            if not allow_truncated:
+                raise FrameSourceError(cut.message() + "; allow it to use the frames read")
+            if on_truncated is not None:
+                on_truncated(cut)
     finally:
         cap.release()
 

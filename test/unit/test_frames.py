@@ -4,13 +4,22 @@ from __future__ import annotations
 import itertools
 import json
 import os
+import struct
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
-from lane_following.frames import Frame, FrameSourceError, iter_frames, list_images, read_image, write_image_bag
+from lane_following.frames import (
+    Frame,
+    FrameSourceError,
+    Truncation,
+    iter_frames,
+    list_images,
+    read_image,
+    write_image_bag,
+)
 from lane_following.synth import RoadScene, render_road
 
 REPO = Path(__file__).resolve().parents[2]
@@ -148,6 +157,73 @@ def test_video_frames(tmp_path):
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     for f, img in zip(frames, originals):
         assert np.abs(f.image.astype(int) - img).mean() < 8.0  # MJPG is lossy
+
+
+def _mp4_atoms(data: bytes):
+    out, i = [], 0
+    while i + 8 <= len(data):
+        size, kind = struct.unpack(">I4s", data[i:i + 8])
+        size = struct.unpack(">Q", data[i + 8:i + 16])[0] if size == 1 else (size or len(data) - i)
+        out.append((kind, data[i:i + size]))
+        i += size
+    return out
+
+
+def _faststart(data: bytes) -> bytes:
+    """ftyp + moov + mdat: the frame index first, as streamed mp4s (and cameras) write it, so that a file cut
+    in its media data still opens.  OpenCV's writer puts moov last; moving it shifts every chunk offset."""
+    top = _mp4_atoms(data)
+    moov = bytearray(next(b for k, b in top if k == b"moov"))
+    j = moov.find(b"stco")
+    while j >= 0:
+        for e in range(struct.unpack(">I", moov[j + 8:j + 12])[0]):
+            o = j + 12 + 4 * e
+            moov[o:o + 4] = struct.pack(">I", struct.unpack(">I", moov[o:o + 4])[0] + len(moov))
+        j = moov.find(b"stco", j + 4)
+    return b"".join(b for k, b in top if k == b"ftyp") + bytes(moov) + \
+        b"".join(b for k, b in top if k not in (b"ftyp", b"moov"))
+
+
+def _write_mp4(path: Path, n: int = 60) -> None:
+    tmp = str(path) + ".tmp.mp4"
+    writer = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"), 30.0, (64, 48))
+    if not writer.isOpened():
+        pytest.skip("this OpenCV build cannot write mp4v")
+    for i in range(n):
+        img = np.zeros((48, 64, 3), np.uint8)
+        img[:, : i + 1] = 200
+        writer.write(img)
+    writer.release()
+    path.write_bytes(_faststart(Path(tmp).read_bytes()))
+    os.remove(tmp)
+
+
+def test_truncated_mp4_is_an_error_naming_frames_read_and_expected(tmp_path):
+    whole = tmp_path / "whole.mp4"
+    _write_mp4(whole)
+    assert len(list(iter_frames([str(whole)]))) == 60  # the intact file: no complaint
+    cut = tmp_path / "cut.mp4"
+    data = whole.read_bytes()
+    cut.write_bytes(data[: len(data) * 3 // 4])
+    with pytest.raises(FrameSourceError, match=r"cut.mp4: video truncated .*read (\d+) of 60 frames"):
+        list(iter_frames([str(cut)]))
+    seen = []
+    frames = list(iter_frames([str(cut)], allow_truncated=True, on_truncated=seen.append))
+    assert 0 < len(frames) < 59
+    assert seen == [Truncation(str(cut), len(frames), 60)]
+
+
+def test_truncated_avi_is_reported_too(tmp_path):
+    path = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (64, 48))
+    for i in range(30):
+        writer.write(np.full((48, 64, 3), 8 * i, np.uint8))
+    writer.release()
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(FrameSourceError, match="of 30 frames"):
+        list(iter_frames([str(path)]))
+    assert 0 < len(list(iter_frames([str(path)], allow_truncated=True))) < 29
 
 
 def test_corrupt_video(tmp_path):

@@ -8,6 +8,7 @@ import os
 import sys
 from typing import Any, Dict, List  # noqa: F401 - Dict is used in type comments
 
+from lane_following.cli.argtypes import positive_float
 from lane_following.evaluation.bagread import BagReadError
 from lane_following.evaluation.comfort import (ComfortConfig, ComfortReport, analyze_bag, comfort_table_markdown,
                                                plot_comparison, plot_report)
@@ -27,7 +28,7 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print one JSON document (a list, one entry per bag)")
     p.add_argument("--plots", metavar="DIR", help="write per-bag speed/acceleration and yaw-rate PNGs of one lap "
                                                    "and comparison.png into DIR")
-    p.add_argument("--target-speed", type=float, metavar="V",
+    p.add_argument("--target-speed", type=positive_float, metavar="V",
                    help="target speed in m/s for the on-target share (default: each run's median cruising speed)")
     p.add_argument("--per-lap", action="store_true", help="also print a per-lap table for each bag (table mode)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",

@@ -16,6 +16,8 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from lane_following.cli.argtypes import existing_dir, existing_file, finite_float, positive_int, seed_int
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -30,9 +32,9 @@ def register(subparsers) -> None:
         description="Prints each lane's lap length (m), minimum turn radius of the smoothed curvature (m), "
                     "driving direction (ccw/cw), width and start arc length. Default course: the embedded "
                     "procedural Lot H replica (no files needed).")
-    info.add_argument("--course", metavar="FILE", default=None,
+    info.add_argument("--course", metavar="FILE", default=None, type=existing_file,
                       help="course YAML, our centreline YAML, or a Gazelle-Sim map yaml (with --centerline)")
-    info.add_argument("--centerline", metavar="FILE", default=None,
+    info.add_argument("--centerline", metavar="FILE", default=None, type=existing_file,
                       help="centreline YAML for a Gazelle-Sim map yaml given as --course")
     info.add_argument("--json", action="store_true", help="print JSON instead of a table")
     info.set_defaults(func=run_info)
@@ -45,16 +47,18 @@ def register(subparsers) -> None:
                     "and prints p50/p99 milliseconds per frame: plain, and for each condition (ground "
                     "conditions baked once, image conditions applied per frame, potholes with the jolted camera "
                     "near a pothole). Timings depend on the machine and its load; run it on an idle machine.")
-    b.add_argument("--frames", type=int, default=300, metavar="N", help="frames per row (default 300)")
+    b.add_argument("--frames", type=positive_int, default=300, metavar="N", help="frames per row (default 300)")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    b.add_argument("--course", metavar="FILE", default=None, help="course file (default: the Lot H replica)")
-    b.add_argument("--centerline", metavar="FILE", default=None, help="centreline YAML for a map yaml --course")
+    b.add_argument("--course", metavar="FILE", default=None, type=existing_file,
+                   help="course file (default: the Lot H replica)")
+    b.add_argument("--centerline", metavar="FILE", default=None, type=existing_file,
+                   help="centreline YAML for a map yaml --course")
     b.add_argument("--lane", default="outer", help="lane to drive (default outer)")
     b.add_argument("--conditions", default=None, metavar="A,B",
                    help="comma-separated conditions to time (default: all)")
     b.add_argument("--max-supersample", type=int, default=2, choices=(1, 2, 4, 8),
                    help="renderer samples per pixel along a column (default 2)")
-    b.add_argument("--seed", type=int, default=0, help="course texture and conditions seed")
+    b.add_argument("--seed", type=seed_int, default=0, help="course texture and conditions seed")
     b.set_defaults(func=run_bench)
 
 
@@ -75,17 +79,20 @@ def _register_extract(sub) -> None:
     from lane_following.sim.extract import ExtractConfig
 
     parser = sub.add_parser("extract", help=EXTRACT_HELP, description=EXTRACT_DESCRIPTION)
-    parser.add_argument("map_yaml", metavar="MAP_YAML", help="Gazelle-Sim map YAML naming the top-down photo")
+    parser.add_argument("map_yaml", metavar="MAP_YAML", type=existing_file,
+                        help="Gazelle-Sim map YAML naming the top-down photo")
     parser.add_argument("--out", metavar="FILE.yaml", help="write the centrelines in our course format")
     parser.add_argument("--csv", metavar="FILE.csv", help="write lane,direction,s_m,x_m,y_m rows")
-    parser.add_argument("--compare-waypoints", metavar="DIR",
+    parser.add_argument("--compare-waypoints", metavar="DIR", type=existing_dir,
                         help="folder with waypoints_sim/ and/or waypoints_gps/ (eastbound = outer, "
                              "northbound = inner) to compare against")
     parser.add_argument("--debug-png", metavar="FILE", help="write an overlay of the extraction on the photo")
     parser.add_argument("--name", default=None, help="course name in the written YAML (default: the map stem)")
-    parser.add_argument("--work-ppm", type=float, default=ExtractConfig.work_ppm,
+    parser.add_argument("--work-ppm", type=finite_float(*ExtractConfig.RANGES["work_ppm"]),
+                        default=ExtractConfig.work_ppm,
                         help="working resolution, px/m (default %(default)s)")
-    parser.add_argument("--spacing", type=float, default=ExtractConfig.spacing_m,
+    parser.add_argument("--spacing", type=finite_float(*ExtractConfig.RANGES["spacing_m"]),
+                        default=ExtractConfig.spacing_m,
                         help="output point spacing, m (default %(default)s)")
     parser.set_defaults(func=_run_extract)
 

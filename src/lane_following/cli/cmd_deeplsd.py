@@ -9,6 +9,8 @@ from typing import Dict, List
 
 import numpy as np
 
+from lane_following.cli.argtypes import cfg_float, finite_float, int_range, nonneg_int, positive_int, seed_int
+
 
 # Same path as lane_following.detectors.deeplsd.BUNDLED_WEIGHTS, without importing torch to build the parser.
 BUNDLED_WEIGHTS = Path(__file__).resolve().parents[3] / "models" / "deeplsd_lane_small.pt"
@@ -21,18 +23,22 @@ def register(subparsers) -> None:
                     "rendered road frames with exact ground-truth line fields, and write the weights "
                     "({'model': state_dict, 'arch', 'meta'}). CPU only; deterministic for a seed and thread count.")
     p.add_argument("--out", default=str(BUNDLED_WEIGHTS), help="weights file to write (default: %(default)s)")
-    p.add_argument("--steps", type=int, default=3000, help="optimiser steps (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the data and the initial weights (default: 0)")
-    p.add_argument("--batch", type=int, default=8, help="frames per step (default: %(default)s)")
-    p.add_argument("--lr", type=float, default=3e-3, help="peak Adam learning rate (default: %(default)s)")
-    p.add_argument("--threads", type=int, default=1,
+    p.add_argument("--steps", type=positive_int, default=3000, help="optimiser steps (default: %(default)s)")
+    p.add_argument("--seed", type=seed_int, default=0, help="seed of the data and the initial weights (default: 0)")
+    p.add_argument("--batch", type=positive_int, default=8, help="frames per step (default: %(default)s)")
+    p.add_argument("--lr", type=finite_float(0.0, 1.0, lo_open=True), default=3e-3,
+                   help="peak Adam learning rate (default: %(default)s)")
+    p.add_argument("--threads", type=positive_int, default=1,
                    help="torch CPU threads (default 1: the cores may be shared)")
-    p.add_argument("--width", type=int, default=160, help="training frame width (px, default: %(default)s)")
-    p.add_argument("--height", type=int, default=120, help="training frame height (px, default: %(default)s)")
-    p.add_argument("--crop-width", type=int, default=128,
+    p.add_argument("--width", type=int_range(16, 4096), default=160,
+                   help="training frame width (px, default: %(default)s)")
+    p.add_argument("--height", type=int_range(16, 4096), default=120,
+                   help="training frame height (px, default: %(default)s)")
+    p.add_argument("--crop-width", type=nonneg_int, default=128,
                    help="random crop of each batch (px, 0 = whole frame; default: %(default)s)")
-    p.add_argument("--crop-height", type=int, default=96, help="random crop height (px, default: %(default)s)")
-    p.add_argument("--every", type=int, default=100, help="print the losses every N steps (default: %(default)s)")
+    p.add_argument("--crop-height", type=nonneg_int, default=96, help="random crop height (px, default: %(default)s)")
+    p.add_argument("--every", type=positive_int, default=100,
+                   help="print the losses every N steps (default: %(default)s)")
     p.set_defaults(func=run_train)
 
     b = subparsers.add_parser(
@@ -40,14 +46,16 @@ def register(subparsers) -> None:
         description="Run the deeplsd detector on 640x480 frames from lane_following.synth (a renderer the "
                     "bundled model was not trained on) and print per-frame time (p50/p99, ms), segment "
                     "precision/recall against the true line centres, and the lane-centre error.")
-    b.add_argument("--frames", type=int, default=40, help="frames per input variant (default: %(default)s)")
-    b.add_argument("--seed", type=int, default=0, help="scene-set seed (default: 0)")
+    b.add_argument("--frames", type=positive_int, default=40, help="frames per input variant (default: %(default)s)")
+    b.add_argument("--seed", type=seed_int, default=0, help="scene-set seed (default: 0)")
     b.add_argument("--weights", default="", help="weights file (default: the bundled model)")
-    b.add_argument("--input-scale", type=float, default=None, help="override the cfg's input_scale")
-    b.add_argument("--threads", type=int, default=1, help="torch CPU threads (default: 1)")
+    b.add_argument("--input-scale", type=cfg_float("lane_following.detectors.deeplsd:DeepLsdConfig", "input_scale"),
+                   default=None, help="override the cfg's input_scale")
+    b.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default: 1)")
     b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a cfg/DeepLsd.cfg parameter, e.g. --set flip_average=false (repeatable)")
-    b.add_argument("--crop-top", type=float, default=0.45,
+    b.add_argument("--crop-top", type=cfg_float("lane_following.preprocess:PreprocessConfig", "crop_top_frac",
+                                                hi_open=True), default=0.45,
                    help="ROI top (fraction of height) of the second variant, as the preprocessor crops "
                         "(default: %(default)s)")
     b.set_defaults(func=run_bench)

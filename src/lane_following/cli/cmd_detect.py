@@ -18,6 +18,8 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
+from lane_following.cli.argtypes import nonneg_int, positive_int, seed_int
+from lane_following.cli.inputs import add_allow_truncated, report_truncated
 from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, create
 
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
@@ -39,7 +41,8 @@ def register(subparsers: Any) -> None:
     d.add_argument("--debug-out", metavar="DIR",
                    help="write each frame's debug image to DIR/<n>_<stem>_<frame>_<algo>.png (n counts all frames)")
     d.add_argument("--topic", help="bag image topic (default: the bag's only image topic)")
-    d.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0 = all)")
+    d.add_argument("--max-frames", type=nonneg_int, default=0, help="stop after this many frames (0 = all)")
+    add_allow_truncated(d)
     d.set_defaults(func=run_detect)
 
     b = subparsers.add_parser(
@@ -49,9 +52,10 @@ def register(subparsers: Any) -> None:
                     "missing lines, clutter, shadows, glare, noise, sharp curve, opposing lane, faded, hard), "
                     "then the lane-centre error |cx - true centre| (px, full frame) at the reported row on "
                     "each scene from a fresh detector: found %, mean and p95. Prints a table.")
-    b.add_argument("--frames", type=int, default=300, help="frames timed per detector (default 300)")
-    b.add_argument("--scenes", type=int, default=56, help="synthetic scenes rendered (default 56 = 4 per kind)")
-    b.add_argument("--seed", type=int, default=0, help="seed of the scene set (default 0)")
+    b.add_argument("--frames", type=positive_int, default=300, help="frames timed per detector (default 300)")
+    b.add_argument("--scenes", type=positive_int, default=56,
+                   help="synthetic scenes rendered (default 56 = 4 per kind)")
+    b.add_argument("--seed", type=seed_int, default=0, help="seed of the scene set (default 0)")
     b.add_argument("--algorithms", nargs="+", metavar="NAME", help="detectors (default: %s)" % " ".join(CLASSICAL))
     b.add_argument("--config", help="preset YAML or setting name (course, highway), as for detect "
                                     "(default: the cfg defaults)")
@@ -121,7 +125,9 @@ def run_detect(args: argparse.Namespace) -> int:
     from lane_following.frames import iter_frames
 
     pre, detector = setup_pipeline(args.algorithm, args.config)
-    frames = iter_frames(args.inputs, topic=args.topic)  # checks every input before anything runs
+    truncated: List[Any] = []
+    frames = iter_frames(args.inputs, topic=args.topic, allow_truncated=True,  # judged below, after the frames
+                         on_truncated=truncated.append)  # checks every input before anything runs
     if args.debug_out:
         os.makedirs(args.debug_out, exist_ok=True)
     for n, frame in enumerate(frames):
@@ -138,7 +144,7 @@ def run_detect(args: argparse.Namespace) -> int:
             path = os.path.join(args.debug_out, "%06d_%s_%06d_%s.png" % (n, stem, frame.index, args.algorithm))
             if not cv2.imwrite(path, out.debug):
                 raise OSError("cannot write %s" % path)
-    return 0
+    return report_truncated("detect", truncated, args.allow_truncated)
 
 
 # --------------------------------------------------------------------------

@@ -20,6 +20,8 @@ import sys
 import time
 from typing import Any, Dict, List
 
+from lane_following.cli.argtypes import positive_float, positive_int
+
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
 ALGORITHMS = CLASSICAL + ("deeplsd",)
 TARGET_P50_MS = 8.0  # step response of the classical detectors
@@ -33,11 +35,11 @@ def register(sub: Any) -> None:
                                    "30 Hz camera) and a black-box step response (frames published by the probe, "
                                    "time until the SteeringCmd changes sign). Prints a table per algorithm.")
     p.add_argument("--algorithms", nargs="+", default=list(CLASSICAL), choices=ALGORITHMS)
-    p.add_argument("--steps", type=int, default=10, help="steps of the step response (default 10)")
-    p.add_argument("--duration", type=float, default=10.0, help="s of closed loop measured (default 10)")
+    p.add_argument("--steps", type=positive_int, default=10, help="steps of the step response (default 10)")
+    p.add_argument("--duration", type=positive_float, default=10.0, help="s of closed loop measured (default 10)")
     p.add_argument("--phases", nargs="+", default=["loop", "step"], choices=["loop", "step"])
     p.add_argument("--out", default="out/latency", help="folder for the JSON results and the roslaunch logs")
-    p.add_argument("--timeout", type=float, default=180.0, help="s per roslaunch run before giving up")
+    p.add_argument("--timeout", type=positive_float, default=180.0, help="s per roslaunch run before giving up")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=run_bench_latency)
 

@@ -22,6 +22,8 @@ from typing import Any, Dict, List, Optional
 import cv2
 import numpy as np
 
+from lane_following.cli.argtypes import nonneg_int, positive_int, seed_int
+from lane_following.cli.inputs import add_allow_truncated, report_truncated
 from lane_following.evaluation.labels import culane_lines_text, tusimple_record
 from lane_following.frames import iter_frames, write_image_bag
 from lane_following.preprocess import PreprocessConfig, Preprocessor
@@ -48,7 +50,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--config", help="YAML file: a preset (its preprocessor: section is used) or Preprocessor "
                                      "parameters (cfg names, e.g. threshold_lower: 200)")
     p.add_argument("--topic", help="bag image topic (default: the bag's only image topic)")
-    p.add_argument("--max-frames", type=int, default=0, help="stop after this many frames (0 = all)")
+    p.add_argument("--max-frames", type=nonneg_int, default=0, help="stop after this many frames (0 = all)")
+    add_allow_truncated(p)
     p.add_argument("--debug", action="store_true", help="also write DIR/NNNNNN_debug.png overlays")
     p.set_defaults(func=run_preprocess)
 
@@ -56,8 +59,9 @@ def register(subparsers: Any) -> None:
         "bench-preprocess", help="Preprocessor latency on synthetic 640x480 frames",
         description="Time Preprocessor.process on synthetic 640x480 road frames (varied scenes) for the "
                     "default config and with warp+canny on; prints p50/p99/mean/max in ms per frame.")
-    b.add_argument("--frames", type=int, default=300, help="frames timed per config (default 300)")
-    b.add_argument("--scenes", type=int, default=14, help="distinct synthetic frames cycled through (default 14)")
+    b.add_argument("--frames", type=positive_int, default=300, help="frames timed per config (default 300)")
+    b.add_argument("--scenes", type=positive_int, default=14,
+                   help="distinct synthetic frames cycled through (default 14)")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.set_defaults(func=run_bench)
 
@@ -67,7 +71,7 @@ def register(subparsers: Any) -> None:
                     "OUT/%s (ground-truth lane centre per frame), deterministically from lane_following.synth."
                     % (TEST_BAG, TEST_TOPIC, TEST_RATE_HZ, TEST_SIDECAR))
     m.add_argument("--out", default=os.path.join("test", "data"), help="output folder (default test/data)")
-    m.add_argument("--frames", type=int, default=10, help="number of frames (default 10)")
+    m.add_argument("--frames", type=positive_int, default=10, help="number of frames (default 10)")
     m.set_defaults(func=run_make_test_data)
 
     s = subparsers.add_parser(
@@ -81,8 +85,8 @@ def register(subparsers: Any) -> None:
                     "'none' line is not labelled; the opposing lane's far line is not labelled)."
                     % (SYNTH_TUSIMPLE, SYNTH_LABEL_STEP_PX, SYNTH_CULANE_LIST))
     s.add_argument("--out", required=True, help="output folder (created)")
-    s.add_argument("-n", type=int, default=14, help="number of scenes (default 14)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the scene set (default 0)")
+    s.add_argument("-n", type=positive_int, default=14, help="number of scenes (default 14)")
+    s.add_argument("--seed", type=seed_int, default=0, help="seed of the scene set (default 0)")
     s.set_defaults(func=run_synth_frames)
 
 
@@ -106,7 +110,9 @@ def load_config(path: Optional[str]) -> PreprocessConfig:
 
 def run_preprocess(args: argparse.Namespace) -> int:
     config = load_config(args.config)
-    frames = iter_frames(args.inputs, topic=args.topic)  # checks every input before anything is written
+    truncated: List[Any] = []
+    frames = iter_frames(args.inputs, topic=args.topic, allow_truncated=True,  # judged below, after the frames
+                         on_truncated=truncated.append)  # checks every input before anything is written
     os.makedirs(args.out, exist_ok=True)
     pre = Preprocessor(config)
     records: List[Dict[str, Any]] = []
@@ -127,12 +133,14 @@ def run_preprocess(args: argparse.Namespace) -> int:
                         "white_frac": round(float(np.count_nonzero(result.image)) / result.image.size, 6),
                         "process_ms": round(times[-1], 4)})
     summary = {"config": config.as_dict(), "inputs": list(args.inputs), "frames": len(records),
+               "truncated": [{"source": c.source, "frames_read": c.frames_read, "frames_expected": c.frames_expected}
+                             for c in truncated],
                "process_ms": _stats(times), "records": records}
     with open(os.path.join(args.out, "summary.json"), "w") as fh:
         json.dump(summary, fh, indent=1)
     print("preprocessed %d frames -> %s (p50 %.3f ms/frame)"
           % (len(records), args.out, summary["process_ms"]["p50"] if times else float("nan")))
-    return 0
+    return report_truncated("preprocess", truncated, args.allow_truncated)
 
 
 def _write_png(path: str, image: np.ndarray) -> None:

@@ -13,6 +13,8 @@ import subprocess
 import sys
 from typing import Any
 
+from lane_following.cli.argtypes import positive_float
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser("ros-demo", help="camera + preprocessor nodes under roslaunch on recorded frames",
@@ -21,7 +23,7 @@ def register(sub: Any) -> None:
                                    "writes PNGs + summary.json to --out; exits by itself.")
     p.add_argument("--out", default="out/preprocess_demo")
     p.add_argument("--source", default=None, help="frames to play (default: test/data/synthetic_frames.bag)")
-    p.add_argument("--timeout", type=float, default=120.0, help="s before giving up")
+    p.add_argument("--timeout", type=positive_float, default=120.0, help="s before giving up")
     p.set_defaults(func=run)
 
 

@@ -15,8 +15,13 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 
+from lane_following.cli.argtypes import cfg_float, positive_float
 from lane_following.sim.geometry import Lane, stadium_centerline
 from lane_following.sim.world import LANES, Simulator, SimulatorConfig, make_course
+
+
+# m/s: the controller's cfg range of speed, 0 excluded (the vehicle must move)
+SPEED = cfg_float("lane_following.control.controller:VehicleControllerConfig", "speed", lo_open=True)
 
 
 def register(subparsers) -> None:
@@ -26,16 +31,16 @@ def register(subparsers) -> None:
                     "with a pure-pursuit driver on the ground truth (no detector), once without and once with "
                     "camera rendering at camera_rate, and prints simulated seconds per wall second plus p50/p99 "
                     "step and render times. Timings depend on the machine and its load.")
-    p.add_argument("--seconds", type=float, default=30.0, metavar="S",
+    p.add_argument("--seconds", type=positive_float, default=30.0, metavar="S",
                    help="simulated seconds per mode (default 30)")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--course", default=None, metavar="SPEC",
                    help="course: 'lot_h_replica', a course YAML, or 'stadium' (built-in, no ground image; "
                         "rendering skipped); default: the cfg's course")
     p.add_argument("--lane", choices=LANES, default="outer", help="lane to drive (default outer)")
-    p.add_argument("--speed", type=float, default=None, metavar="V",
+    p.add_argument("--speed", type=SPEED, default=None, metavar="V",
                    help="set speed in m/s (default: the paper's 2.0 outer / 1.5 inner)")
-    p.add_argument("--rate", type=float, default=None, metavar="HZ",
+    p.add_argument("--rate", type=cfg_float(SimulatorConfig, "sim_rate"), default=None, metavar="HZ",
                    help="physics steps per simulated second (default: the cfg's sim_rate, 100)")
     p.add_argument("--conditions", default="", metavar="NAMES",
                    help="comma-separated conditions applied when rendering (e.g. puddles,sun_glare)")

@@ -9,9 +9,14 @@ import time
 from dataclasses import replace
 from typing import Any, Dict, List, Optional
 
+from lane_following.cli.argtypes import cfg_float, finite_float, int_range, positive_int, seed_int
 from lane_following.evaluation.trial import DEFAULT_SPEED, TrialSetup, run_trial, trial_summary_row
 
 ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
+# m/s: the controller's cfg range of speed, 0 excluded (a trial must move)
+SPEED = cfg_float("lane_following.control.controller:VehicleControllerConfig", "speed", lo_open=True)
+LATENCY_MS = finite_float(0.0, 10000.0)  # ms per frame; beyond 10 s no attempt can stay in its lane
+ATTEMPTS = int_range(1, 100)  # the paper allowed 5
 
 
 def register(sub: Any) -> None:
@@ -32,21 +37,21 @@ def register(sub: Any) -> None:
     s.add_argument("--out", default="out/study")
     s.add_argument("--algorithms", nargs="+", default=list(ALGORITHMS), choices=ALGORITHMS)
     s.add_argument("--lanes", nargs="+", default=["outer", "inner"], choices=["outer", "inner"])
-    s.add_argument("--laps", type=int, default=5)
-    s.add_argument("--attempts", type=int, default=5)
+    s.add_argument("--laps", type=positive_int, default=5)
+    s.add_argument("--attempts", type=ATTEMPTS, default=5)
     s.add_argument("--course", default="lot_h_replica")
-    s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--top-speed-laps", type=int, default=5)
+    s.add_argument("--seed", type=seed_int, default=0)
+    s.add_argument("--top-speed-laps", type=positive_int, default=5)
     s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
-    s.add_argument("--outer-speeds", nargs="+", type=float, default=None,
+    s.add_argument("--outer-speeds", nargs="+", type=SPEED, default=None,
                    help="top-speed grid on the outer lane, m/s (default 2.0 2.5 ... 5.0)")
-    s.add_argument("--inner-speeds", nargs="+", type=float, default=None,
+    s.add_argument("--inner-speeds", nargs="+", type=SPEED, default=None,
                    help="top-speed grid on the inner lane, m/s (default 1.5 2.0 ... 4.0)")
     s.add_argument("--conditions", nargs="*", default=None, help="conditions for adaptability (default: all)")
-    s.add_argument("--condition-laps", type=int, default=1)
-    s.add_argument("--latency-ms", type=float, default=None,
+    s.add_argument("--condition-laps", type=positive_int, default=1)
+    s.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
-    s.add_argument("--processes", type=int, default=2, help="worker processes (default 2: both cores)")
+    s.add_argument("--processes", type=int_range(1, 64), default=2, help="worker processes (default 2: both cores)")
     s.set_defaults(func=run_study_cmd)
 
     d = sub.add_parser("demo", help="the quick-start: a default trial (DBSCAN, both lanes, embedded course)",
@@ -54,7 +59,7 @@ def register(sub: Any) -> None:
                                    "replica; prints the summary table and writes a report to --out.")
     d.add_argument("--algorithm", default="dbscan", choices=ALGORITHMS)
     d.add_argument("--lanes", nargs="+", default=["outer", "inner"], choices=["outer", "inner"])
-    d.add_argument("--laps", type=int, default=5)
+    d.add_argument("--laps", type=positive_int, default=5)
     d.add_argument("--course", default="lot_h_replica")
     d.add_argument("--condition", default="")
     d.add_argument("--out", default="out/demo")
@@ -64,17 +69,17 @@ def register(sub: Any) -> None:
 def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algorithm", "-a", required=True, choices=ALGORITHMS)
     p.add_argument("--lane", default="outer", choices=["outer", "inner"])
-    p.add_argument("--laps", type=int, default=5)
-    p.add_argument("--speed", type=float, default=None, help="m/s (default: outer 2.0, inner 1.5)")
+    p.add_argument("--laps", type=positive_int, default=5)
+    p.add_argument("--speed", type=SPEED, default=None, help="m/s (default: outer 2.0, inner 1.5)")
     p.add_argument("--course", default="lot_h_replica", help="lot_h_replica, or a course YAML")
     p.add_argument("--condition", default="", help="comma-separated condition names (e.g. tree_shadows,sun_glare)")
-    p.add_argument("--attempts", type=int, default=5)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--attempts", type=ATTEMPTS, default=5)
+    p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--preset", default=None,
                    help="preset: a YAML file, or a setting name (course, highway) = "
                         "config/presets/SETTING/ALGORITHM.yaml (default: course); sections named after the nodes, "
                         "an unknown key is an error")
-    p.add_argument("--latency-ms", type=float, default=None,
+    p.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
