@@ -4,10 +4,10 @@
 #   scripts/rostest_repeat.sh [-n RUNS] [--load] [-o OUT_DIR] [NAME.test ...]
 #
 # Default: every test/rostest/*.test, 10 runs.  --load keeps every CPU core busy with a shell busy loop
-# (one per core, `nproc`) for the whole session, as issue 10 asks ("10 times in a row on a loaded
-# machine"); the loops are ended when the script exits.  Each rostest run holds /tmp/lf_ros.lock (rostests
-# share the master port).  Logs go to OUT_DIR/run<i>/<name>.log; failing test cases and their first message
-# line are listed after the table.  Exit status: 0 when every run of every file passed.
+# (one per core, `nproc`) for the whole run ("10 times in a row on a loaded machine"); the loops are
+# ended when the script exits.  Each rostest run holds /tmp/lf_ros.lock (rostests share the master port).
+# Logs go to OUT_DIR/run<i>/<name>.log; failing test cases and their first message line are listed after
+# the table.  Exit status: 0 when every run of every file passed.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 RUNS=10

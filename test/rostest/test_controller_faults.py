@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest: vehicle_controller faults (issue 10), each with the safe command within its bound and recovery
+"""rostest: vehicle_controller faults, each with the safe command within its bound and recovery
 only after a re-arm (dynamic_reconfigure drive_on false -> true).
 
 This node plays the lane detector (LaneCenter at 30 Hz, stamped at publication), the e-stop publisher

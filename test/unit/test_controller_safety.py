@@ -1,4 +1,4 @@
-"""The controller core's fail-safes (issue 10): flicker, confidence, plausibility, future stamps, re-arm,
+"""The controller core's fail-safes: flicker, confidence, plausibility, future stamps, re-arm,
 DBW watch and the enable state machine, e-stop liveness, latches, stop jerk, safety ranges, status.
 
 openpilot test_pid.py style: a fixture, one behaviour per test; synthetic float seconds, 30 Hz camera.
@@ -472,7 +472,7 @@ def test_stop_carries_the_jerk_limits_and_driving_the_ulc_default(core, config) 
 def _time_to_standstill(send_jerk: bool) -> float:
     """Drive the simulator's vehicle at 2 m/s through the core, cut the input, time the stop (s).
 
-    ``send_jerk`` false sends the stop's jerk limits as 0 (the ULC's default), as before issue 10.
+    ``send_jerk`` false sends the stop's jerk limits as 0 (the ULC's default), as the controller once did.
     """
     from lane_following.sim.vehicle import Vehicle
     from lane_following.sim.world import SimulatorConfig

@@ -71,11 +71,6 @@ def make_estimate(status: LaneStatus, cx: float, cy: float, image: np.ndarray,
     return LaneEstimate(status, float(cx), float(cy), int(w), int(h), tuple(lines), STATUS_CONFIDENCE[status])
 
 
-def segments_tuple(segs: np.ndarray) -> Tuple[Segment, ...]:
-    """``(N, 4)`` array -> tuple of ``(x1, y1, x2, y2)`` float tuples (for ``LaneEstimate.lines``)."""
-    return tuple((float(a), float(b), float(c), float(d)) for a, b, c, d in np.asarray(segs).reshape(-1, 4))
-
-
 # --------------------------------------------------------------------------
 # Edges and Hough segments (sections VI-2, VI-4)
 # --------------------------------------------------------------------------

@@ -293,10 +293,6 @@ class Band:
     n: int
 
 
-def _pow2ceil(x: float) -> int:
-    return 1 if x <= 1.0 else 1 << int(math.ceil(math.log2(x) - 1e-9))
-
-
 class GroundRenderer:
     """Renders camera frames of a flat ground map.
 

@@ -114,7 +114,7 @@ def make_course(spec: str, seed: int = 0) -> Any:
     Raises:
         SimulatorError: an empty spec; ``sim.course``'s own errors for a bad file.
     """
-    from lane_following.sim import course as course_mod  # H4's module; imported only when needed
+    from lane_following.sim import course as course_mod  # imported only when needed
 
     spec = spec.strip()
     if not spec:
@@ -187,7 +187,7 @@ class Simulator:
         else:
             self.condition_names = c.condition_names if conditions is None else tuple(conditions)
         if self._conditions is None and self.condition_names:
-            from lane_following.sim.conditions import ConditionModel  # H4's module
+            from lane_following.sim.conditions import ConditionModel
             # Knowing the lane, glare follows its heading and pothole jolts wrap with the lap.
             self._conditions = ConditionModel(self.condition_names, self.seed, lane=self.lane)
         self._camera = camera
@@ -327,7 +327,7 @@ class Simulator:
 
     def _ensure_renderer(self) -> Any:
         if self._renderer is None:
-            from lane_following.sim.camera import CameraModel, GroundRenderer  # H4's module
+            from lane_following.sim.camera import CameraModel, GroundRenderer
 
             camera = self._camera if self._camera is not None else CameraModel()
             ground = self.course.ground
