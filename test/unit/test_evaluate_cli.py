@@ -148,5 +148,6 @@ def test_malformed_labels_through_the_cli_name_the_line(synth_set, tmp_path, cap
     rc = main(["evaluate-images", "--labels", str(bad), "--algorithm", "dbscan"])
     err = capsys.readouterr().err
     assert rc == 1 and "labels.json:2: missing key(s) lanes, h_samples" in err
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit) as info:
         main(["evaluate-images", "--labels", str(bad), "--algorithm", "dbscan", "--max-frames", "-1"])
+    assert info.value.code == 2 and "--max-frames" in capsys.readouterr().err

@@ -18,6 +18,7 @@ from typing import Any, Dict, List, Optional, Sequence
 import cv2
 import numpy as np
 
+from lane_following.cli.argtypes import nonneg_int
 from lane_following.cli.cmd_detect import detect_frame, estimate_record, setup_pipeline
 from lane_following.detectors import DETECTORS
 from lane_following.evaluation.labels import (FORMATS, LabeledImage, LabelError, centre_error_frac, ego_lane,
@@ -45,19 +46,9 @@ def register(subparsers: Any) -> None:
                    help="detector to evaluate (repeat for several)")
     e.add_argument("--config", help="preset YAML or setting name (course, highway = "
                                     "config/presets/SETTING/ALGORITHM.yaml); default: the cfg defaults")
-    e.add_argument("--max-frames", type=_non_negative_int, default=0, help="first N labelled images only (0 = all)")
+    e.add_argument("--max-frames", type=nonneg_int, default=0, help="first N labelled images only (0 = all)")
     e.add_argument("--json", action="store_true", help="print JSON (with per-frame records) instead of a table")
     e.set_defaults(func=run_evaluate)
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError("expected an integer >= 0, got %r" % text) from None
-    if value < 0:
-        raise argparse.ArgumentTypeError("expected an integer >= 0, got %d" % value)
-    return value
 
 
 def score_frame(estimate: LaneEstimate, roi: Sequence[int], warp_matrix: Optional[np.ndarray],
