@@ -304,3 +304,50 @@ def test_rejection_log_logs_every_rejection_but_folds_identical_bursts(ros_commo
     assert log.message("a") == "a (and 2 identical rejections in the last 1.1 s)"
     now[0] += 1.0
     assert log.message("a") == "a"
+
+
+# Nodes of this package whose private parameters a ReconfigureBridge checks: launch type -> (section, node params).
+_BRIDGED = {"preprocessor": ("preprocessor", ()), "lane_detector": ("lane_detector", ("algorithm",)),
+            "vehicle_controller": ("vehicle_controller", ("use_dataspeed_msgs",)), "simulator": ("simulator", ()),
+            "camera": ("camera", ())}
+
+
+def _roslaunch_value(text: str):
+    """A ``<param value=...>`` as roslaunch types it when no ``type`` is given: bool, int, float, else str."""
+    if text.strip().lower() in ("true", "false"):
+        return text.strip().lower() == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def _launch_node_params() -> List[Tuple[str, str, Dict[str, object], str]]:
+    """``(launch file, node type, {param: value}, algorithm)`` for each bridged node of this package."""
+    out = []
+    for launch in LAUNCH_FILES:
+        for node in ET.parse(str(launch)).getroot().iter("node"):
+            if node.get("pkg") != "lane_following" or node.get("type") not in _BRIDGED:
+                continue
+            params = {p.get("name"): p.get("value") for p in node.findall("param") if p.get("value") is not None}
+            algorithm = params.get("algorithm") or "dbscan"
+            if "$(" in algorithm:
+                algorithm = "dbscan"
+            values = {k: _roslaunch_value(v) for k, v in params.items() if "$(" not in v}
+            out.append((launch.name, node.get("type"), values, algorithm))
+    return out
+
+
+LAUNCH_NODE_PARAMS = _launch_node_params()
+
+
+@pytest.mark.parametrize("launch, node_type, values, algorithm", LAUNCH_NODE_PARAMS,
+                         ids=["%s:%s" % (x[0], x[1]) for x in LAUNCH_NODE_PARAMS])
+def test_launch_node_params_are_cfg_names_in_range(launch: str, node_type: str, values: Dict[str, object],
+                                                   algorithm: str) -> None:
+    """A node refuses to start on an unknown or out-of-range private parameter: the launch files must not set one."""
+    section, own = _BRIDGED[node_type]
+    cfg_values = {k: v for k, v in values.items() if k not in own}
+    validate_section(section, cfg_values, algorithm, source="%s <node type=%s>" % (launch, node_type))
