@@ -19,7 +19,9 @@ STOP_SPEED = 0.05  # m/s: once moving, below this for more than STOP_TIME ends t
 STOP_TIME = 3.0  # s
 MOVING_SPEED = 0.3  # m/s: the attempt's clock (time limit, stop rule) starts when the vehicle first reaches this
 STARTUP_TIMEOUT_S = 90.0  # s from the first sample, ROS mode: the nodes must get the vehicle moving by then
-LOCKSTEP_STARTUP_TIMEOUT_S = 5.0  # s from the first sample, lock-step: every component starts at t = 0
+# s from the first sample, lock-step: every component starts at t = 0; 5 s to accelerate plus STOP_TIME, so a
+# vehicle that never moves ends when it did before the judge was shared (8 s)
+LOCKSTEP_STARTUP_TIMEOUT_S = 8.0
 TIME_LIMIT_MARGIN_S = 20.0  # s added to the time limit (see time_limit_s)
 END_REASONS = ("completed", "departure", "stopped", "timeout")
 
