@@ -221,6 +221,15 @@ def test_ulc_cmd_fields_disabled_and_rejects_reverse() -> None:
         ulc_cmd_fields(-1.0, True, 0.5, 1.0)
 
 
+def test_ulc_cmd_fields_jerk_limits() -> None:
+    assert ulc_cmd_fields(0.0, True, 0.5, 3.0).jerk_limit_brake == 0.0  # 0 = the ULC default
+    f = ulc_cmd_fields(0.0, True, 0.5, 3.0, jerk_limit_throttle=8.0, jerk_limit_brake=9.0)
+    assert (f.jerk_limit_throttle, f.jerk_limit_brake) == (8.0, 9.0)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ControlInputError):
+            ulc_cmd_fields(0.0, True, 0.5, 3.0, jerk_limit_brake=bad)
+
+
 def test_twist_fields() -> None:
     f = twist_fields(1.5, -0.2)
     assert (f.linear_x, f.angular_z) == (1.5, -0.2)
