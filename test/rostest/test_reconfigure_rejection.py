@@ -55,6 +55,10 @@ def _rosout_connected(node):
     return code == 1 and any(c[4] == "/rosout" and c[2] == "o" and c[1] == me and c[5] for c in info)
 
 
+def _same(a, b):
+    return math.isclose(a, b) if isinstance(a, float) and isinstance(b, float) else a == b
+
+
 def _dynparam(*args):
     """``rosrun dynamic_reconfigure dynparam ARGS`` (found like rosrun does; Debian ships no rosrun)."""
     (script,) = roslib.packages.find_resource("dynamic_reconfigure", "dynparam")[:1]
@@ -83,15 +87,23 @@ class TestReconfigureRejection(unittest.TestCase):
         _wait(lambda: len(self.errors(node, *needles)) >= count, what="%d logs %s from %s" % (count, needles, node))
         self.assertEqual(len(self.errors(node, *needles)), count, [m.msg for m in self.errors(node, *needles)])
 
+    def cached(self, node, name, value):
+        """Wait until the client's cached configuration (it follows parameter_updates, asynchronously) shows
+        ``value`` for ``name``; return it."""
+        client = self.clients[node]
+        _wait(lambda: _same(client.get_configuration(timeout=TIMEOUT)[name], value),
+              what="%s %s=%r on parameter_updates" % (node, name, value))
+        return client.get_configuration(timeout=TIMEOUT)[name]
+
     def assert_refused(self, node, name, value, *needles):
         """One bad request: refused, previous value everywhere, one more error log naming it."""
         client = self.clients[node]
-        before = client.get_configuration(timeout=TIMEOUT)[name]
+        before = self.cached(node, name, rospy.get_param(node + "/" + name))  # the server's current value
         n0 = len(self.errors(node, *needles))
         reply = client.update_configuration({name: value})
         self.assertEqual(reply[name], before, "the reply must carry the previous value")
-        self.assertEqual(client.get_configuration(timeout=TIMEOUT)[name], before)
         self.assertEqual(rospy.get_param(node + "/" + name), before, "parameter server changed")
+        self.assertEqual(self.cached(node, name, before), before)  # re-published unchanged on parameter_updates
         self.assert_logged(node, n0 + 1, *needles)
         return before
 
@@ -128,7 +140,7 @@ class TestReconfigureRejection(unittest.TestCase):
         self.assert_logged(node, m0 + 3)
 
     def test_5_dynparam_set_is_refused_and_get_shows_the_previous_values(self):
-        before = self.clients["/vehicle_controller"].get_configuration(timeout=TIMEOUT)["sensitivity"]
+        before = rospy.get_param("/vehicle_controller/sensitivity")
         n0 = len(self.errors("/vehicle_controller", "sensitivity=-1"))
         _dynparam("set", "/vehicle_controller", "sensitivity", "-1")
         rc, out, err = _dynparam("get", "/vehicle_controller")
@@ -141,11 +153,12 @@ class TestReconfigureRejection(unittest.TestCase):
         errors0 = len(self.errors("/preprocessor"))
         reply = client.update_configuration({"crop_top_frac": 0.55})
         self.assertTrue(math.isclose(reply["crop_top_frac"], 0.55))
-        self.assertTrue(math.isclose(client.get_configuration(timeout=TIMEOUT)["crop_top_frac"], 0.55))
         self.assertTrue(math.isclose(rospy.get_param("/preprocessor/crop_top_frac"), 0.55))
+        self.cached("/preprocessor", "crop_top_frac", 0.55)  # published on parameter_updates
         reply = self.clients["/vehicle_controller"].update_configuration({"sensitivity": 0.8})
         self.assertTrue(math.isclose(reply["sensitivity"], 0.8))
-        client.update_configuration({"crop_top_frac": 0.5})  # back to the launch file's value
+        client.update_configuration({"crop_top_frac": 0.5})  # back to the launch file's values
+        self.clients["/vehicle_controller"].update_configuration({"sensitivity": 0.65})
         self.assertEqual(len(self.errors("/preprocessor")), errors0, "a valid change must not log a rejection")
 
     def test_7_bad_initial_values_stop_the_node(self):
