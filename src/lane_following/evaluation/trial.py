@@ -203,8 +203,11 @@ def _apply(sim: Simulator, cmd: Any) -> None:
     if cmd.mode == "twist":
         sim.apply_twist(cmd.speed_mps, cmd.yaw_rate_radps)
     else:
+        # The same fields the node publishes (UlcCmd), jerk limits included: a stop is as quick here as on ROS.
         sim.apply_steering_cmd(cmd.steering_wheel_angle_rad, cmd.steering_wheel_velocity_radps, cmd.enable)
-        sim.apply_ulc_cmd(cmd.speed_mps, cmd.linear_accel_mps2, cmd.linear_decel_mps2, enable_pedals=cmd.enable)
+        ulc = cmd.ulc_cmd()
+        sim.apply_ulc_cmd(ulc.linear_velocity, ulc.linear_accel, ulc.linear_decel, enable_pedals=ulc.enable_pedals,
+                          jerk_limit_throttle=ulc.jerk_limit_throttle, jerk_limit_brake=ulc.jerk_limit_brake)
 
 
 def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: LaneDetector,
