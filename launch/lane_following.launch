@@ -34,11 +34,12 @@
     </node>
   </group>
 
-  <node pkg="lane_following" type="preprocessor" name="preprocessor"/>
-  <node pkg="lane_following" type="lane_detector" name="lane_detector">
+  <!-- required: a node that refuses to start (a bad preset value) or dies ends the whole launch, loudly. -->
+  <node pkg="lane_following" type="preprocessor" name="preprocessor" required="true"/>
+  <node pkg="lane_following" type="lane_detector" name="lane_detector" required="true">
     <param name="algorithm" value="$(arg lane_detector)"/>
   </node>
-  <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller">
+  <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller" required="true">
     <param name="drive_on" value="$(arg drive_on)"/>
     <param name="speed" value="$(arg speed)"/>
     <param name="mode" value="$(arg mode)"/>
@@ -47,5 +48,6 @@
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/enable" to="$(arg vehicle_namespace)/enable"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/disable" to="$(arg vehicle_namespace)/disable"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/dbw_enabled" to="$(arg vehicle_namespace)/dbw_enabled"/>
+    <remap if="$(eval vehicle == 'dbw')" from="vehicle/steering_report" to="$(arg vehicle_namespace)/steering_report"/>
   </node>
 </launch>
