@@ -9,6 +9,9 @@
 # Logs go to OUT_DIR/run<i>/<name>.log; failing test cases and their first message line are listed after
 # the table.  Exit status: 0 when every run of every file passed.
 set -uo pipefail
+# The whole script is one compound command: bash parses it completely before running it, so an edit of
+# this file during a long run cannot derail the run in progress.
+{
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 RUNS=10
 LOAD=0
@@ -108,3 +111,4 @@ if [ $all -ne 0 ]; then
   done
 fi
 exit $all
+}

@@ -28,7 +28,7 @@ class TestFullStack(unittest.TestCase):
         self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % moved)
         last = truth.snapshot()[-1]
         dep = next((m for m in truth.snapshot() if m.departures > 0), None)
-        self.assertIsNone(dep, "no lane departure (first at %.1f m, cte %.2f m)"
+        self.assertTrue(dep is None, "no lane departure (first at %.1f m, cte %.2f m)"
                           % ((dep.distance - d0, dep.cte) if dep else (0.0, 0.0)))
         self.assertLess(max(abs(m.cte) for m in truth.snapshot()), 1.0)
         self.assertGreater(last.speed, 1.0)

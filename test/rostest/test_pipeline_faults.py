@@ -34,6 +34,7 @@ SPEED = 1.0  # m/s, pipeline_faults.test
 # tick + a loaded machine's scheduling margin.
 STOP_BOUND = 0.5  # s
 START_TIMEOUT = 90.0  # s: a respawned Python node imports numpy, OpenCV, scikit-learn on a loaded machine
+ARM_ATTEMPTS = 5
 FLOWING = 15  # lane centres of new frames (1 s at 15 Hz) that show the pipeline is back
 
 
@@ -67,16 +68,32 @@ class TestPipelineFaults(unittest.TestCase):
             >= FLOWING
 
     def arm(self):
-        """drive_on false -> true; True once a command at SPEED arrives."""
-        self.client.update_configuration({"drive_on": False})
-        t = time.monotonic()
-        self.client.update_configuration({"drive_on": True})
-        return self.ulc.wait_first(lambda m: m.linear_velocity == SPEED, since=t, timeout=30) is not None
+        """drive_on false -> true until a command at SPEED arrives; False after ARM_ATTEMPTS re-arms.
+
+        On a loaded machine a frame now and then reaches the controller just past stale_timeout: a real
+        (latched) stop, so the driver re-arms; the tests are about the faults they inject, not about that.
+        """
+        for _ in range(ARM_ATTEMPTS):
+            self.client.update_configuration({"drive_on": False})
+            t = time.monotonic()
+            self.client.update_configuration({"drive_on": True})
+            if self.ulc.wait_first(lambda m: m.linear_velocity == SPEED, since=t, timeout=10) is not None:
+                return True
+        return False
+
+    def driving_at(self, t):
+        """The last command received before ``t`` was at SPEED."""
+        before = [m for r, m in self.ulc.items() if r < t]
+        return bool(before) and before[-1].linear_velocity == SPEED
 
     def check_fault(self, name, inject, recover):
         """Arm, ``inject()`` the fault, check the stop; ``recover()``, check the latch; re-arm, check driving."""
-        self.assertTrue(self.arm(), "drives at %.1f m/s after drive_on" % SPEED)
-        t_fault = time.monotonic()
+        for _ in range(ARM_ATTEMPTS):
+            self.assertTrue(self.arm(), "drives at %.1f m/s after drive_on" % SPEED)
+            t_fault = time.monotonic()
+            if self.driving_at(t_fault):  # not stopped by a late frame in between (see arm)
+                break
+        self.assertTrue(self.driving_at(t_fault), "%s: driving when the fault comes" % name)
         inject()
         zero = self.ulc.wait_first(lambda m: m.linear_velocity == 0.0, since=t_fault, timeout=10)
         self.assertIsNotNone(zero, "%s: speed 0" % name)

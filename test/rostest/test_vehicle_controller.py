@@ -53,18 +53,29 @@ class TestVehicleController(unittest.TestCase):
         self.client.update_configuration({"drive_on": False, "fault_latch": False})
 
     def arm(self):
-        """drive_on false -> true; returns the receive time of the first command at SPEED."""
-        self.client.update_configuration({"drive_on": False})
-        t = time.monotonic()
-        self.client.update_configuration({"drive_on": True, "speed": SPEED})
-        first = self.ulc.wait_first(lambda m: m.linear_velocity == SPEED, since=t, timeout=10)
-        self.assertIsNotNone(first, "drives at %.1f m/s after drive_on" % SPEED)
-        return first[0]
+        """drive_on false -> true (again, up to 5 times); returns the receive time of the first command at SPEED.
+
+        On a loaded machine a detection now and then arrives just past stale_timeout; with the fault latch
+        that stop stays until a re-arm, so arming retries (the tests are about what they inject).
+        """
+        for _ in range(5):
+            self.client.update_configuration({"drive_on": False})
+            t = time.monotonic()
+            self.client.update_configuration({"drive_on": True, "speed": SPEED})
+            first = self.ulc.wait_first(lambda m: m.linear_velocity == SPEED, since=t, timeout=10)
+            if first is not None:
+                return first[0]
+        self.fail("drives at %.1f m/s after drive_on" % SPEED)
 
     def stop_latency(self):
-        """Pause the detections; the time from the pause to the first speed-0 command (s)."""
+        """Pause the detections while driving; the time from the pause to the first speed-0 command (s)."""
+        for _ in range(5):
+            t_pause = time.monotonic()
+            before = [m for r, m in self.ulc.items() if r < t_pause]
+            if before and before[-1].linear_velocity == SPEED:
+                break
+            self.arm()  # stopped by a late detection since the last arm (see arm): re-arm
         self.pause.publish(Bool(data=True))
-        t_pause = time.monotonic()
         zero = self.ulc.wait_first(lambda m: m.linear_velocity == 0.0, since=t_pause, timeout=5)
         self.assertIsNotNone(zero, "speed 0 after the detections stopped")
         latency = zero[0] - t_pause
