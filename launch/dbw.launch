@@ -7,6 +7,7 @@
   <arg name="vehicle_namespace" default="/vehicle"/>
   <arg name="camera_source" default="/dev/video0"/>
   <arg name="mode" default="dbw"/>
+  <arg name="preset" default="$(find lane_following)/config/presets/course/$(arg lane_detector).yaml"/>
   <include file="$(find lane_following)/launch/lane_following.launch">
     <arg name="vehicle" value="dbw"/>
     <arg name="lane_detector" value="$(arg lane_detector)"/>
@@ -14,6 +15,7 @@
     <arg name="vehicle_namespace" value="$(arg vehicle_namespace)"/>
     <arg name="camera_source" value="$(arg camera_source)"/>
     <arg name="mode" value="$(arg mode)"/>
+    <arg name="preset" value="$(arg preset)"/>
     <arg name="drive_on" value="false"/>
   </include>
 </launch>

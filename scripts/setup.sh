@@ -14,7 +14,7 @@ trap fail ERR
 
 APT_PACKAGES=(catkin ros-core-dev ros-message-generation ros-message-runtime python3-rospy python3-rosmaster
   python3-roslaunch python3-rostest python3-rosbag python3-rostopic python3-rosnode python3-rosparam
-  python3-rosservice python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev
+  python3-rosservice rosbash python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev
   python3-std-msgs python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-tf2-ros
   ros-std-msgs ros-sensor-msgs ros-geometry-msgs ros-nav-msgs python3-venv python3-dev python3-yaml python3-genmsg)
 
