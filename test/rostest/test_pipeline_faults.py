@@ -100,6 +100,7 @@ class TestPipelineFaults(unittest.TestCase):
         latency = zero[0] - t_fault
         self.latencies[name] = latency
         print("%s: fault -> first speed-0 command received: %.3f s" % (name, latency))
+        rospy.loginfo("%s: fault -> first speed-0 command received: %.3f s", name, latency)  # in the node's log
         self.assertLess(latency, STOP_BOUND, "%s: stop within %.2f s" % (name, STOP_BOUND))
 
         recover()

@@ -80,6 +80,7 @@ class TestVehicleController(unittest.TestCase):
         self.assertIsNotNone(zero, "speed 0 after the detections stopped")
         latency = zero[0] - t_pause
         print("detections paused -> speed 0 received: %.3f s" % latency)
+        rospy.loginfo("detections paused -> speed 0 received: %.3f s", latency)  # in the node's log
         # the last detection came up to 100 ms before the pause; stale_timeout is 0.15 s
         self.assertLess(latency, STOP_BOUND)
         return zero[0]
