@@ -13,9 +13,33 @@ through dynamic_reconfigure; some detectors add a bird's-eye perspective warp
    which see replicated ROI pixels instead of the pixels just outside it.
 2. **Median blur** (``blur_*``): removes speckle noise while keeping edges.
 3. **Grayscale** (``grayscale_enable``).
-4. **White threshold** (``threshold_*``): ``cv2.inRange`` with a lower AND an
-   upper bound, both inclusive; on a colour image (grayscale off) a pixel is
-   white when all three channels are within the bounds.
+4. **Marking extraction** (``threshold_*``, ``adaptive_*``), one of two modes:
+
+   * ``fixed`` (the paper): ``cv2.inRange`` with a lower AND an upper bound,
+     both inclusive; on a colour image (grayscale off) a pixel is white when
+     all three channels are within the bounds.  One global level cannot serve
+     every light: on an overcast frame the paint sits at grey ~150 on a road at
+     ~120 and a threshold of 180 leaves an empty mask, while on sunlit concrete
+     the whole road passes it.
+   * ``adaptive`` (the default): a pixel is paint when it is brighter than the
+     road on BOTH sides of it, a line width away, by a contrast margin
+     (:func:`contrast_mask`).  This is the symmetric local threshold that Veit
+     et al. (*Evaluation of road marking feature extraction*, ITSC 2008) found
+     among the best road-marking extractors.  The road on each side is the
+     horizontal mean over a window one line width wide; the distance and the
+     window follow the expected paint width, which perspective makes grow
+     linearly from the ROI's top row to its bottom row (``adaptive_width_*``,
+     stepped over ``adaptive_bands`` bands).  Requiring both sides keeps
+     shadow edges out (a step edge is darker on one side only) and rejects
+     wide bright areas (sky, a white car, sun glare: bright on both sides);
+     the margin is the larger of an absolute floor (``adaptive_contrast_min``:
+     asphalt grain is not paint) and a fraction of the road's brightness
+     (``adaptive_contrast_frac``: concrete at 190 needs more than asphalt at
+     40).  On colour input the intensity is the grey level plus
+     ``adaptive_yellow_gain`` times the yellowness ``min(R, G) - B``, so
+     yellow paint stands out even where its grey level equals the concrete's.
+     The grayscale switch does not apply in this mode (the colour cue needs
+     the colour ROI).
 5. **Polygon mask** (``mask_*``): zero everything outside a polygon.
 6. **Perspective warp** (``warp_*``): the source quad onto a rectangle of the
    ROI's size (bird's-eye view).
@@ -28,8 +52,9 @@ the input size (ROI bounds, polygon mask, warp matrix) is computed once and
 cached per input size.
 
 Cost (``lanefollow bench-preprocess``, 640x480, a shared 2-core dev machine):
-about 0.8 ms p50 with the defaults, of which about 0.7 ms is the 5x5 median
+about 0.8 ms p50 with the fixed threshold, of which about 0.7 ms is the 5x5 median
 blur of the three colour channels; about 1.1 ms with the warp and Canny on.
+The adaptive extraction adds a few vectorised passes per band (see the README's table).
 """
 from __future__ import annotations
 
@@ -43,10 +68,16 @@ import numpy as np
 from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 __all__ = [
+    "THRESHOLD_MODES",
     "PreprocessConfig",
     "PreprocessError",
     "PreprocessResult",
     "Preprocessor",
+    "contrast_lut",
+    "contrast_mask",
+    "keep_elongated",
+    "paint_bands",
+    "paint_intensity",
     "parse_points",
     "roi_bounds",
 ]
@@ -55,6 +86,8 @@ Roi = Tuple[int, int, int, int]  # x0, y0, x1, y1 (px, exclusive ends) in the in
 
 _MIN_AREA_FRAC = 1e-4  # a polygon/quad smaller than this fraction of the ROI is degenerate
 _MAX_CACHED_SIZES = 8  # input sizes whose masks/matrices are kept (a node sees one size)
+THRESHOLD_MODES = ("adaptive", "fixed")
+_ELONGATION_BLOCK_PX = 2  # block size (px) at which keep_elongated labels the regions
 
 
 class PreprocessError(ValueError):
@@ -80,8 +113,19 @@ class PreprocessConfig(ConfigBase):
     blur_kernel: int = cfg_field(5, 1, 31)
     grayscale_enable: bool = cfg_field(True)
     threshold_enable: bool = cfg_field(True)
+    threshold_mode: str = cfg_field("adaptive")
     threshold_lower: int = cfg_field(180, 0, 255)
     threshold_upper: int = cfg_field(255, 0, 255)
+    adaptive_contrast_min: int = cfg_field(12, 1, 255)
+    adaptive_contrast_frac: float = cfg_field(0.08, 0.0, 1.0)
+    adaptive_width_top_frac: float = cfg_field(0.03, 0.002, 0.25)
+    adaptive_width_bottom_frac: float = cfg_field(0.06, 0.002, 0.25)
+    adaptive_bands: int = cfg_field(6, 1, 32)
+    adaptive_yellow_gain: float = cfg_field(1.0, 0.0, 4.0)
+    adaptive_yellow_offset: int = cfg_field(40, 0, 255)
+    adaptive_ridge_ratio: float = cfg_field(0.5, 0.0, 1.0)
+    adaptive_min_elongation: float = cfg_field(5.0, 0.0, 50.0)
+    adaptive_strong_factor: float = cfg_field(2.5, 0.0, 20.0)
     mask_enable: bool = cfg_field(False)
     mask_polygon: str = cfg_field("0.0,1.0;0.35,0.0;0.65,0.0;1.0,1.0")
     warp_enable: bool = cfg_field(False)
@@ -99,6 +143,9 @@ class PreprocessConfig(ConfigBase):
         if self.crop_left_frac >= self.crop_right_frac:
             raise ConfigError("crop_left_frac (%g) must be < crop_right_frac (%g)"
                               % (self.crop_left_frac, self.crop_right_frac))
+        if self.threshold_mode not in THRESHOLD_MODES:
+            raise ConfigError("threshold_mode must be one of %s, got %r" % (", ".join(THRESHOLD_MODES),
+                                                                          self.threshold_mode))
         if self.blur_kernel % 2 == 0:
             raise ConfigError("blur_kernel must be odd, got %d" % self.blur_kernel)
         if self.threshold_lower > self.threshold_upper:
@@ -210,6 +257,202 @@ class PreprocessResult:
     warp_matrix: Optional[np.ndarray] = None
 
 
+Band = Tuple[int, int, int, int]  # row0, row1 (exclusive) of the ROI; distance to the road samples, window (px)
+
+
+def paint_bands(height: int, width: int, width_top_frac: float, width_bottom_frac: float, bands: int
+                ) -> List[Band]:
+    """Split an ROI of ``height`` x ``width`` px into horizontal bands with their road-sampling geometry.
+
+    The widest expected paint line at a band's middle row is interpolated linearly between the top
+    and bottom rows (on a flat road the width in pixels of a ground stripe is proportional to the
+    row's distance below the horizon, so linear in the row).  A pixel anywhere on a line up to that
+    wide must see road on both sides: the road samples sit ``distance = width + 1`` px away and
+    average a window of ``max(3, distance)`` px (odd).
+
+    Returns:
+        ``[(row0, row1, distance_px, window_px), ...]`` covering every row once, top to bottom.
+    """
+    n = max(1, min(int(bands), height))
+    edges = np.linspace(0, height, n + 1).round().astype(int)
+    out = []
+    for r0, r1 in zip(edges[:-1], edges[1:]):
+        if r1 <= r0:
+            continue
+        t = 0.5 * (r0 + r1 - 1) / max(height - 1, 1)
+        line_px = (width_top_frac + (width_bottom_frac - width_top_frac) * t) * width
+        distance = int(round(line_px)) + 1
+        window = max(3, distance | 1)
+        out.append((int(r0), int(r1), distance, window))
+    return out
+
+
+def contrast_lut(contrast_min: int, contrast_frac: float) -> np.ndarray:
+    """``(256,) uint8``: the contrast a pixel needs over road of brightness v, ``max(min, ceil(frac * v))``."""
+    v = np.arange(256, dtype=np.float64)
+    need = np.maximum(float(contrast_min), np.ceil(contrast_frac * v - 1e-9))
+    return np.clip(need, 1, 255).astype(np.uint8)
+
+
+def _row_kernel(width: int) -> np.ndarray:
+    """A ``1 x width`` structuring element (one row)."""
+    return np.ones((1, max(1, int(width))), np.uint8)
+
+
+def paint_intensity(roi: np.ndarray, yellow_gain: float, yellow_offset: int = 0) -> np.ndarray:
+    """``(h, w) uint8`` the intensity the adaptive extraction compares: grey + gain * yellowness.
+
+    Yellowness is ``min(R, G) - B - offset`` (saturated at 0): ``min(R, G) - B`` is about 100-150 on
+    yellow paint, 0 on white paint and grey road, 20-60 on dry grass, sand and warm-lit concrete (the
+    offset removes those), so white paint keeps its grey level and yellow paint gains contrast on concrete.
+
+    Args:
+        roi: ``(h, w, 3) uint8`` BGR or ``(h, w) uint8`` grey (returned as is).
+        yellow_gain: weight of the yellowness (0 = grey only).
+        yellow_offset: yellowness (grey levels) that counts as none.
+    """
+    if roi.ndim == 2:
+        return roi
+    gray = cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY)
+    if yellow_gain <= 0.0:
+        return gray
+    b, g, r = cv2.split(roi)
+    yellow = cv2.subtract(cv2.min(g, r), b)
+    if yellow_offset > 0:
+        yellow = cv2.subtract(yellow, int(yellow_offset))
+    return cv2.addWeighted(gray, 1.0, yellow, float(yellow_gain), 0.0)
+
+
+def contrast_mask(intensity: np.ndarray, bands: List[Band], lut: np.ndarray, ridge_ratio: float = 0.0,
+                  strong_factor: float = 0.0) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    """Symmetric local threshold: 255 where a pixel is brighter than the road on both sides by the margin.
+
+    For each band, the road left and right of pixel x is the mean of ``window`` px ending (starting)
+    ``distance`` px from x; the pixel is paint when ``min(I - left, I - right) >= lut[max(left, right)]``
+    and, with ``ridge_ratio`` > 0, at least ``ridge_ratio`` times the same contrast against the road
+    ``2 * distance`` away; and it must exceed the margin against the road ``2 * distance`` away on at
+    least one side (a strip of road between two dark seams is bright against the seams only).  The road
+    samples are taken after a one-row closing one line width wide, which fills dark seams and cracks;
+    beyond the ROI's left/right edges the road is the band's median road.  Every step is an OpenCV call
+    on whole bands (saturating uint8 arithmetic), none per pixel.
+
+    Args:
+        intensity: ``(h, w) uint8``.
+        bands: from :func:`paint_bands` for this size.
+        lut: from :func:`contrast_lut`.
+        ridge_ratio: 0-1, the plateau test (0 = off).
+        strong_factor: also mark where the contrast is at least this multiple of ``lut[0]`` (the absolute
+            floor of the margin; 0 = no).
+
+    Returns:
+        ``(mask, strong)``: ``(h, w) uint8`` 0/255 each; ``strong`` (None when ``strong_factor`` is 0) is
+        the paint whose contrast reaches ``strong_factor`` times the floor ``lut[0]``.
+    """
+    out = np.empty_like(intensity)
+    strong = np.empty_like(intensity) if strong_factor > 0.0 else None
+    strong_level = max(0, min(255, int(math.ceil(strong_factor * int(lut[0])))) - 1)  # threshold() is '>'
+    w = intensity.shape[1]
+    for r0, r1, distance, window in bands:
+        band = intensity[r0:r1]
+        # The road is sampled after a closing one line width wide: dark seams, cracks and tar lines as
+        # narrow as paint are filled first, so the plain road between two of them is not brighter than
+        # "the road" (a shadow is wider and stays).
+        closed = cv2.morphologyEx(band, cv2.MORPH_CLOSE, _row_kernel(distance))
+        road = cv2.blur(closed, (window, 1), borderType=cv2.BORDER_REPLICATE)
+        shift = distance + window // 2
+        far = 2 * distance + window // 2
+        # Outside the ROI the road is the band's typical road (the median of its road samples): a line
+        # running out of the image at its left or right edge is still paint there, a sunlit gap between
+        # a shadow and the edge (as bright as the typical road) is not.
+        level = float(np.median(road[::4, ::8]))
+        padded = cv2.copyMakeBorder(road, 0, 0, far, far, cv2.BORDER_CONSTANT, value=level)
+        left = padded[:, far - shift:far - shift + w]
+        right = padded[:, far + shift:far + shift + w]
+        contrast = cv2.min(cv2.subtract(band, left), cv2.subtract(band, right))
+        need = cv2.LUT(cv2.max(left, right), lut)
+        if strong is not None:
+            strong[r0:r1] = cv2.threshold(contrast, strong_level, 255, cv2.THRESH_BINARY)[1]
+        far_left = cv2.subtract(band, padded[:, :w])
+        far_right = cv2.subtract(band, padded[:, 2 * far:])
+        if ridge_ratio > 0.0:
+            # Paint is a plateau: the road two line widths away is no darker than one width away.  On
+            # a smooth bright ridge (glare, a reflection) the contrast keeps growing with the distance.
+            need = cv2.max(need, cv2.convertScaleAbs(cv2.min(far_left, far_right), alpha=ridge_ratio))
+        mask = cv2.compare(contrast, need, cv2.CMP_GE)
+        # And paint is brighter than the road beyond it on at least one side: a strip of plain road
+        # between two dark seams or cracks is bright only against the seams.
+        out[r0:r1] = cv2.bitwise_and(mask, cv2.compare(cv2.max(far_left, far_right), need, cv2.CMP_GE))
+    if strong is not None:
+        strong = cv2.bitwise_and(strong, out)
+    return out, strong
+
+
+def keep_elongated(mask: np.ndarray, min_elongation: float, strong: Optional[np.ndarray] = None) -> np.ndarray:
+    """Drop the connected regions of ``mask`` that are not long and thin (nor clearly paint).
+
+    A region's elongation is ``sqrt(l1 / l2)`` of the eigenvalues of its pixel covariance: a stripe's
+    length over its width at any angle (a rectangle L x w gives L / w), about 1-2 for a round or
+    ragged blob.  Regions below ``min_elongation`` are dropped, unless they are long anyway (a major
+    axis of at least half the mask's height: a wide line or a line with a blob attached is still a
+    line), or most of their pixels are in ``strong`` (clear paint, for example a dash cut short by the
+    image border).  Asphalt texture, stains and patches as bright as faded paint make faint blobs; lane
+    paint is long, or bright.
+
+    Args:
+        mask: ``(h, w) uint8`` 0/255.
+        min_elongation: the least length/width ratio kept (0 keeps every region).
+        strong: ``(h, w) uint8`` 0/255 pixels of high contrast, or None.
+
+    Returns:
+        ``(h, w) uint8`` 0/255 (``mask`` itself when nothing is dropped).
+    """
+    if min_elongation <= 0.0:
+        return mask
+    h, w = mask.shape
+    # The regions are measured on 2x2 blocks (a block is set when any of its pixels is): the ratio does
+    # not depend on the scale, and labelling every pixel would cost as much as the extraction itself.
+    f = _ELONGATION_BLOCK_PX if min(h, w) >= 4 * _ELONGATION_BLOCK_PX else 1
+    small = cv2.resize(mask, (-(-w // f), -(-h // f)), interpolation=cv2.INTER_AREA) if f > 1 else mask
+    n, labels = cv2.connectedComponents(small, connectivity=8, ltype=cv2.CV_16U)
+    if n <= 1:
+        return mask
+    points = cv2.findNonZero(small).reshape(-1, 2)  # several times faster than np.nonzero
+    xs, ys = points[:, 0], points[:, 1]
+    lab = labels[ys, xs].astype(np.intp)
+    count = np.bincount(lab, minlength=n).astype(np.float64)
+    count[0] = 1.0
+    xs_f, ys_f = xs.astype(np.float64), ys.astype(np.float64)
+    mx = np.bincount(lab, xs_f, n) / count
+    my = np.bincount(lab, ys_f, n) / count
+    # 1/12 px^2: the spread of one block itself, so a 1-block-wide line has a finite width.
+    cxx = np.bincount(lab, xs_f * xs_f, n) / count - mx * mx + 1.0 / 12.0
+    cyy = np.bincount(lab, ys_f * ys_f, n) / count - my * my + 1.0 / 12.0
+    cxy = np.bincount(lab, xs_f * ys_f, n) / count - mx * my
+    half_tr = 0.5 * (cxx + cyy)
+    root = np.sqrt(np.maximum(0.25 * (cxx - cyy) ** 2 + cxy * cxy, 0.0))
+    l1, l2 = half_tr + root, np.maximum(half_tr - root, 1e-9)
+    long_enough = 4.0 * np.sqrt(l1) >= 0.5 * small.shape[0]  # major axis length of a uniform stripe: sqrt(12 l1)
+    keep = (l1 >= min_elongation * min_elongation * l2) | long_enough
+    if strong is not None:
+        strong_small = cv2.resize(strong, (small.shape[1], small.shape[0]), interpolation=cv2.INTER_AREA) \
+            if f > 1 else strong
+        keep |= np.bincount(lab, strong_small[ys, xs] >= 128, n) >= 0.5 * count
+    if keep[1:].all():
+        return mask
+    keep[0] = False  # the background
+    table = np.where(keep, np.uint8(255), np.uint8(0))
+    if n <= 256:  # the usual case: an 8-bit look-up table is several times faster than a gather
+        kept = cv2.LUT(labels.astype(np.uint8), np.pad(table, (0, 256 - n)))
+    else:
+        kept = table[labels]
+    if f > 1:
+        # Back to full size: pyrUp smooths, so any non-zero covers a kept block (and at most a pixel
+        # beyond it, which the AND with the mask confines to paint pixels); cheaper than a nearest resize.
+        up = cv2.pyrUp(kept)[:h, :w]
+        kept = cv2.threshold(up, 0, 255, cv2.THRESH_BINARY)[1]
+    return cv2.bitwise_and(mask, kept)
+
+
 @dataclass(frozen=True, eq=False)
 class _SizeCache:
     roi: Roi
@@ -217,6 +460,7 @@ class _SizeCache:
     polygon_px: np.ndarray  # (N, 2) int32, ROI px
     warp_matrix: Optional[np.ndarray]  # (3, 3) float64
     quad_px: np.ndarray  # (4, 2) float32, ROI px
+    bands: List[Band]  # adaptive extraction geometry (empty in fixed mode)
 
 
 class Preprocessor:
@@ -234,6 +478,7 @@ class Preprocessor:
         self._polygon = self._config.polygon_points
         self._quad = self._config.warp_points
         self._cache: Dict[Tuple[int, int], _SizeCache] = {}
+        self._lut = contrast_lut(self._config.adaptive_contrast_min, self._config.adaptive_contrast_frac)
 
     @property
     def config(self) -> PreprocessConfig:
@@ -260,7 +505,11 @@ class Preprocessor:
             right = (1.0 - cfg.warp_dst_margin_frac) * (w - 1)
             dst = np.array([[left, 0.0], [right, 0.0], [right, h - 1.0], [left, h - 1.0]], dtype=np.float32)
             matrix = cv2.getPerspectiveTransform(quad_px, dst)
-        entry = _SizeCache(roi, mask, polygon_px, matrix, quad_px)
+        bands = []  # type: List[Band]
+        if cfg.threshold_enable and cfg.threshold_mode == "adaptive":
+            bands = paint_bands(h, w, cfg.adaptive_width_top_frac, cfg.adaptive_width_bottom_frac,
+                                cfg.adaptive_bands)
+        entry = _SizeCache(roi, mask, polygon_px, matrix, quad_px, bands)
         if len(self._cache) >= _MAX_CACHED_SIZES:
             self._cache.pop(next(iter(self._cache)))
         self._cache[key] = entry
@@ -299,11 +548,20 @@ class Preprocessor:
         geo = self._geometry(image.shape[0], image.shape[1])
         x0, y0, x1, y1 = geo.roi
         out = image[y0:y1, x0:x1]  # a view: every step below writes a new array
-        if cfg.blur_enable and cfg.blur_kernel > 1:
+        adaptive = cfg.threshold_enable and cfg.threshold_mode == "adaptive"
+        if adaptive:
+            # The median runs on the one intensity channel: a third of the cost of the colour median.
+            out = paint_intensity(out, cfg.adaptive_yellow_gain, cfg.adaptive_yellow_offset)
+            if cfg.blur_enable and cfg.blur_kernel > 1:
+                out = cv2.medianBlur(out, cfg.blur_kernel)
+            out, strong = contrast_mask(out, geo.bands, self._lut, cfg.adaptive_ridge_ratio,
+                                        cfg.adaptive_strong_factor if cfg.adaptive_min_elongation > 0.0 else 0.0)
+            out = keep_elongated(out, cfg.adaptive_min_elongation, strong)
+        elif cfg.blur_enable and cfg.blur_kernel > 1:
             out = cv2.medianBlur(out, cfg.blur_kernel)
-        if out.ndim == 3 and (cfg.grayscale_enable or not cfg.threshold_enable):
+        if not adaptive and out.ndim == 3 and (cfg.grayscale_enable or not cfg.threshold_enable):
             out = cv2.cvtColor(out, cv2.COLOR_BGR2GRAY)
-        if cfg.threshold_enable:
+        if cfg.threshold_enable and not adaptive:
             lo, hi = cfg.threshold_lower, cfg.threshold_upper
             if out.ndim == 3:
                 out = cv2.inRange(out, (lo, lo, lo), (hi, hi, hi))

@@ -42,11 +42,14 @@ import cv2
 import numpy as np
 
 __all__ = [
+    "LIGHTING_FAMILIES",
     "LINE_TYPES",
     "RoadScene",
     "SceneError",
     "SynthFrame",
     "ground_to_image",
+    "headlight_light",
+    "lighting_scenes",
     "make_scene_set",
     "render_road",
     "row_ground_distance",
@@ -56,6 +59,9 @@ LINE_TYPES = ("solid", "dashed", "none")
 MAX_RANGE_M = 200.0  # rows seeing ground farther than this are drawn as sky (near-horizon numerics)
 _SKY_GREY = 185.0
 _TINT_BGR = (1.03, 1.0, 0.96)  # a slightly blue-grey cast, as of asphalt under daylight
+NIGHT_AMBIENT = 0.08  # fraction of the daylight brightness left outside the headlight beams at night
+HEADLIGHT_FULL_M = 3.0  # m ahead of the camera foot point up to which the beams light the road fully
+HEADLIGHT_SPREAD = 0.45  # lateral beam spread: Gaussian sigma (m) per m ahead, plus 1 m
 
 
 class SceneError(ValueError):
@@ -83,6 +89,14 @@ class RoadScene:
         shadows: number of tree-like shadows on the ground.
         shadow_strength: fraction of brightness a shadow removes (0-1).
         glare: add one bright sun-glare blob.
+        shadow_bars: number of hard-edged shadow bands across the road (poles, buildings) on the ground
+            the lower 60 % of the image sees, each 10-35 % of that depth wide, at up to 50 deg from
+            square across; they darken by ``shadow_strength``.
+        specular: number of broad specular reflections of a low sun on a wet road (bright, saturating,
+            soft-edged patches in the image).
+        paint_wear: 0-1, how much of the paint's contrast wear removes in patches (1 = bare patches).
+        headlights: night: the road is lit by the vehicle's headlights only (full up to 3 m ahead,
+            falling with the square of the distance beyond, and sideways), ambient light 8 %.
         clutter: number of extraneous white marks on the ground, kept 0.35 m away from the lane lines.
         noise_sigma: per-pixel Gaussian sensor noise (intensity units).
         blur_px: Gaussian optical blur sigma (px); 0 = sharp.
@@ -111,6 +125,10 @@ class RoadScene:
     shadows: int = 0
     shadow_strength: float = 0.5
     glare: bool = False
+    shadow_bars: int = 0
+    specular: int = 0
+    paint_wear: float = 0.0
+    headlights: bool = False
     clutter: int = 0
     noise_sigma: float = 2.0
     blur_px: float = 0.0
@@ -141,9 +159,14 @@ class RoadScene:
             _check_range(name, getattr(self, name), 0.0, 255.0)
         _check_range("asphalt_texture", self.asphalt_texture, 0.0, 100.0)
         _check_range("shadow_strength", self.shadow_strength, 0.0, 1.0)
+        _check_range("paint_wear", self.paint_wear, 0.0, 1.0)
+        for name in ("glare", "headlights"):
+            if not isinstance(getattr(self, name), bool):
+                raise SceneError("RoadScene.%s must be a bool, got %r" % (name, getattr(self, name)))
         _check_range("noise_sigma", self.noise_sigma, 0.0, 100.0)
         _check_range("blur_px", self.blur_px, 0.0, 20.0)
-        for name, lo, hi in (("shadows", 0, 20), ("clutter", 0, 50), ("width", 16, 4096), ("height", 16, 4096)):
+        for name, lo, hi in (("shadows", 0, 20), ("shadow_bars", 0, 20), ("specular", 0, 10), ("clutter", 0, 50),
+                             ("width", 16, 4096), ("height", 16, 4096)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise SceneError("RoadScene.%s must be an int, got %r" % (name, value))
@@ -454,6 +477,73 @@ def _shadow_multiplier(scene: RoadScene, rng: np.random.Generator) -> Optional[n
     return 1.0 - soft
 
 
+def _shadow_bar_multiplier(scene: RoadScene, rng: np.random.Generator) -> Optional[np.ndarray]:
+    """``(H, W) float32`` light left by hard-edged shadow bands across the road, or None without any."""
+    if scene.shadow_bars == 0 or scene.shadow_strength == 0.0:
+        return None
+    mask = np.zeros((scene.height, scene.width), dtype=np.uint8)
+    # Placed on the ground the lower 60 % of the image sees (where detectors look), 10-35 % of its depth wide.
+    forward = row_ground_distance(scene)
+    near = float(np.nanmin(forward)) if np.isfinite(forward).any() else 1.0
+    far = forward[int(0.4 * scene.height)]
+    far = float(far) if np.isfinite(far) else near + 10.0
+    for _ in range(scene.shadow_bars):
+        f0 = rng.uniform(near, far)
+        half = 0.5 * rng.uniform(0.1, 0.35) * (far - near)
+        angle = math.radians(rng.uniform(-50.0, 50.0))  # from square across the road
+        # Along the bar (lateral direction, rotated) +-12 m; across it +-half; corners kept in front.
+        ux, uy = math.sin(angle), math.cos(angle)  # bar direction in (forward, right)
+        corners = [(-12.0, -half), (12.0, -half), (12.0, half), (-12.0, half)]
+        fwd = np.array([f0 + a * ux - b * uy for a, b in corners])
+        right = np.array([a * uy + b * ux for a, b in corners])
+        fwd = np.maximum(fwd, 0.3)
+        pts = _polygon_px(scene, fwd, right)
+        if pts is not None:
+            cv2.fillPoly(mask, [pts], 255, lineType=cv2.LINE_AA, shift=4)
+    return 1.0 - mask.astype(np.float32) * np.float32(scene.shadow_strength / 255.0)
+
+
+def _wear_multiplier(scene: RoadScene, rng: np.random.Generator, n_rows: int) -> np.ndarray:
+    """``(n_rows, W) float32`` share of the paint's contrast left by wear: patches of 10-40 px, some bare."""
+    noise = rng.uniform(0.0, 1.0, size=(max(2, n_rows // 12), max(2, scene.width // 12))).astype(np.float32)
+    noise = cv2.resize(noise, (scene.width, n_rows), interpolation=cv2.INTER_CUBIC)
+    worn = np.clip(1.8 * noise - 0.4, 0.0, 1.0)
+    return 1.0 - np.float32(scene.paint_wear) * worn
+
+
+def _specular(scene: RoadScene, rng: np.random.Generator, r0: int) -> np.ndarray:
+    """``(H, W) float32`` additive specular reflections of a low sun on a wet road (below row ``r0``)."""
+    h, w = scene.height, scene.width
+    out = np.zeros((h, w), dtype=np.float32)
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    xx = np.arange(w, dtype=np.float32)[None, :]
+    for _ in range(scene.specular):
+        gu = rng.uniform(0.15, 0.85) * w
+        gv = r0 + rng.uniform(0.2, 0.8) * (h - r0)
+        sx = rng.uniform(0.1, 0.18) * w
+        sy = rng.uniform(0.15, 0.3) * h
+        amp = rng.uniform(220.0, 320.0)
+        out += amp * np.exp(-0.5 * ((yy - gv) / sy) ** 2) * np.exp(-0.5 * ((xx - gu) / sx) ** 2)
+    return out
+
+
+def headlight_light(scene: RoadScene) -> np.ndarray:
+    """``(H, W) float32`` share of the daylight brightness at night (0-1): :data:`NIGHT_AMBIENT` plus the
+    headlight beams on the ground rows, full up to :data:`HEADLIGHT_FULL_M` ahead, then falling with the
+    square of the distance, and sideways as a Gaussian widening with the distance."""
+    t, forward = _row_rays(scene)
+    h, w = scene.height, scene.width
+    light = np.full((h, w), NIGHT_AMBIENT, dtype=np.float32)
+    rows = np.nonzero(np.isfinite(t))[0]
+    if rows.size:
+        fr = forward[rows][:, None]
+        lateral = t[rows][:, None] * (np.arange(w, dtype=np.float64)[None, :] - scene.cx) / scene.focal_px
+        along = np.minimum(1.0, (HEADLIGHT_FULL_M / np.maximum(fr, 1e-3)) ** 2)
+        across = np.exp(-0.5 * (lateral / (HEADLIGHT_SPREAD * fr + 1.0)) ** 2)
+        light[rows] = (NIGHT_AMBIENT + (1.0 - NIGHT_AMBIENT) * along * across).astype(np.float32)
+    return light
+
+
 def _clutter_mask(scene: RoadScene, rng: np.random.Generator) -> Optional[np.ndarray]:
     if scene.clutter == 0:
         return None
@@ -527,12 +617,23 @@ def render_road(scene: RoadScene) -> SynthFrame:
         clutter = _clutter_mask(scene, rng)
         if clutter is not None:
             np.maximum(coverage, clutter[r0:].astype(np.float32) * np.float32(1.0 / 255.0), out=coverage)
+        if scene.paint_wear > 0.0:
+            # Wear leaves the markings only part of their contrast over the asphalt; drawn from a
+            # stream of its own so scenes without the newer effects keep their bytes.
+            coverage *= _wear_multiplier(scene, np.random.default_rng([scene.seed, 1]), rows.size)
         asphalt *= 1.0 - coverage
         road = img[r0:]
         np.add(asphalt, coverage * np.float32(scene.paint_brightness), out=road)
         shadow = _shadow_multiplier(scene, rng)
         if shadow is not None:
             road *= shadow[r0:]
+        bars = _shadow_bar_multiplier(scene, np.random.default_rng([scene.seed, 2]))
+        if bars is not None:
+            road *= bars[r0:]
+        if scene.specular:
+            img += _specular(scene, np.random.default_rng([scene.seed, 3]), r0)
+    if scene.headlights:
+        img *= headlight_light(scene)
     if scene.glare:
         gu = rng.uniform(0.2, 0.8) * w
         gv = rng.uniform(0.05, 0.5) * h
@@ -628,4 +729,73 @@ def make_scene_set(n: int, seed: int = 0, base: Optional[RoadScene] = None,
             changes = dict(left_line="dashed", curvature_1pm=side * bend, clutter=3, shadows=3, glare=True,
                            noise_sigma=6.0, blur_px=0.7)
         scenes.append(base.replace(**pose, **changes))
+    return scenes
+
+
+# --------------------------------------------------------------------------
+# Lighting families (the light a fixed white threshold cannot serve)
+# --------------------------------------------------------------------------
+
+LIGHTING_FAMILIES = ("overcast", "bright_concrete", "dark_asphalt", "wet_glare", "hard_shadows", "worn_paint",
+                     "night")
+
+
+def lighting_scenes(family: str, n: int, seed: int = 0, base: Optional[RoadScene] = None) -> List[RoadScene]:
+    """``n`` reproducible scenes of one lighting family, each with a random pose, bend and line types.
+
+    Families (grey levels of the asphalt A and the paint P before tint, noise and blur):
+
+    * ``overcast``: flat light, low contrast: A 110-135, P = A + 15-40.
+    * ``bright_concrete``: A 170-200, P = A + 35-55 (at most 250).
+    * ``dark_asphalt``: fresh or dusk asphalt, A 25-45, P 115-170.
+    * ``wet_glare``: wet asphalt A 40-60, dull wet paint P 110-150, and one or two broad specular
+      reflections of a low sun that saturate the camera.
+    * ``hard_shadows``: daylight (A 80-100, P 200-230) with 2-4 hard shadow bands across the road
+      taking 50-70 % of the light.
+    * ``worn_paint``: P 140-185 on A 85-100 with 50-80 % of the contrast worn off in patches, coarse texture.
+    * ``night``: A 60-90, P 200-230 in daylight terms, lit only by the headlights (falling with
+      distance), sensor noise 3-5.
+
+    Every scene keeps the camera and size of ``base`` (default ``RoadScene()``).  The lane offset is within
+    +-0.35 m, heading +-0.05 rad, curvature +-0.05 1/m, the left line dashed on half the scenes.
+
+    Raises:
+        SceneError: an unknown family or ``n < 0``.
+    """
+    if family not in LIGHTING_FAMILIES:
+        raise SceneError("unknown lighting family %r (known: %s)" % (family, ", ".join(LIGHTING_FAMILIES)))
+    if n < 0:
+        raise SceneError("lighting_scenes needs n >= 0, got %d" % n)
+    base = base if base is not None else RoadScene()
+    rng = np.random.default_rng([seed, LIGHTING_FAMILIES.index(family)])
+    scenes = []
+    for _ in range(n):
+        u = rng.uniform
+        pose = dict(lateral_offset_m=float(u(-0.35, 0.35)), heading_rad=float(u(-0.05, 0.05)),
+                    curvature_1pm=float(u(-0.05, 0.05)), dash_phase_m=float(u(0.0, 2.7)),
+                    left_line="dashed" if u() < 0.5 else "solid", seed=int(rng.integers(0, 2 ** 31 - 1)))
+        if family == "overcast":
+            a = float(u(110.0, 135.0))
+            look = dict(asphalt_brightness=a, paint_brightness=a + float(u(15.0, 40.0)),
+                        asphalt_texture=float(u(3.0, 6.0)), blur_px=0.5)
+        elif family == "bright_concrete":
+            a = float(u(170.0, 200.0))
+            look = dict(asphalt_brightness=a, paint_brightness=min(250.0, a + float(u(35.0, 55.0))),
+                        asphalt_texture=float(u(3.0, 6.0)))
+        elif family == "dark_asphalt":
+            look = dict(asphalt_brightness=float(u(25.0, 45.0)), paint_brightness=float(u(115.0, 170.0)),
+                        asphalt_texture=float(u(2.0, 5.0)))
+        elif family == "wet_glare":
+            look = dict(asphalt_brightness=float(u(40.0, 60.0)), paint_brightness=float(u(110.0, 150.0)),
+                        asphalt_texture=3.0, specular=int(rng.integers(1, 3)))
+        elif family == "hard_shadows":
+            look = dict(asphalt_brightness=float(u(80.0, 100.0)), paint_brightness=float(u(200.0, 230.0)),
+                        shadow_bars=int(rng.integers(2, 5)), shadow_strength=float(u(0.5, 0.7)))
+        elif family == "worn_paint":
+            look = dict(asphalt_brightness=float(u(85.0, 100.0)), paint_brightness=float(u(140.0, 185.0)),
+                        paint_wear=float(u(0.5, 0.8)), asphalt_texture=10.0)
+        else:  # night
+            look = dict(asphalt_brightness=float(u(60.0, 90.0)), paint_brightness=float(u(200.0, 230.0)),
+                        headlights=True, noise_sigma=float(u(3.0, 5.0)), asphalt_texture=4.0)
+        scenes.append(base.replace(**pose, **look))
     return scenes

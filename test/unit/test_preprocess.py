@@ -17,8 +17,9 @@ from lane_following.synth import RoadScene, render_road
 
 from conftest import REPO
 
-# Every step off: the output is the cropped grey ROI itself.
-RAW = dict(blur_enable=False, threshold_enable=False, crop_top_frac=0.0)
+# Every step off: the output is the cropped grey ROI itself.  Tests of the paper's white threshold pin the
+# fixed mode (adaptive extraction has its own tests in test_preprocess_adaptive.py).
+RAW = dict(blur_enable=False, threshold_enable=False, crop_top_frac=0.0, threshold_mode="fixed")
 
 
 def _cfg(**changes):
@@ -87,7 +88,7 @@ def test_crop_first_equals_blur_first_inside_the_roi():
     """Cropping before the blur changes only the ROI's outer kernel // 2 rows (the documented trade)."""
     img = render_road(RoadScene(noise_sigma=6.0, seed=3)).image
     k = 5
-    res = _run(img, crop_top_frac=0.45, blur_kernel=k)
+    res = _run(img, crop_top_frac=0.45, blur_kernel=k, threshold_mode="fixed")
     full = cv2.inRange(cv2.cvtColor(cv2.medianBlur(img, k), cv2.COLOR_BGR2GRAY), 180, 255)[216:]
     half = k // 2
     np.testing.assert_array_equal(res.image[half:-half, half:-half], full[half:-half, half:-half])

@@ -253,6 +253,62 @@ def test_condition_error_is_a_value_error() -> None:
     assert issubclass(ConditionError, ValueError)
 
 
+# ---------------------------------------------------------------- lighting conditions (issue 11)
+
+LIGHTING = ("overcast", "bright_concrete", "dark_asphalt", "wet_glare", "hard_shadows", "night")
+
+
+def test_every_synthetic_lighting_family_has_a_condition() -> None:
+    from lane_following.synth import LIGHTING_FAMILIES
+
+    assert set(LIGHTING) <= set(CONDITIONS)
+    assert set(LIGHTING_FAMILIES) - set(CONDITIONS) == {"worn_paint"}  # the simulator's faded_paint
+
+
+def _synthetic_frame() -> np.ndarray:
+    from lane_following.synth import RoadScene, render_road
+
+    return render_road(RoadScene(seed=3)).image
+
+
+@pytest.mark.parametrize("name", ["overcast", "dark_asphalt", "bright_concrete"])
+def test_lighting_conditions_defeat_the_fixed_threshold_not_the_adaptive_one(name) -> None:
+    from lane_following.preprocess import PreprocessConfig, Preprocessor
+
+    frame = ConditionModel([name], seed=1).apply(_synthetic_frame(), 1.0, 1.0)
+    fixed = Preprocessor(PreprocessConfig(threshold_mode="fixed")).process(frame).image > 0
+    adaptive = Preprocessor().process(frame).image > 0
+    clean = Preprocessor(PreprocessConfig(threshold_mode="fixed")).process(_synthetic_frame()).image > 0
+    if name == "bright_concrete":
+        assert fixed.mean() > 0.3  # the whole road passes a white threshold
+    else:
+        assert fixed.sum() < 0.05 * clean.sum()  # the paint falls below it
+    assert (adaptive & clean).sum() > 0.8 * clean.sum() and (adaptive & ~clean).sum() < 0.05 * clean.sum()
+
+
+def test_lighting_exposures_put_the_road_where_they_say(frame) -> None:
+    road = frame[240:, 320].astype(float).mean()  # between the two lines
+    grey = {n: cv2.cvtColor(ConditionModel([n]).apply(frame), cv2.COLOR_BGR2GRAY)[240:, 320].mean() for n in
+            ("overcast", "bright_concrete", "dark_asphalt")}
+    assert 110 < grey["overcast"] < 140 and 170 <= grey["bright_concrete"] <= 200
+    assert grey["dark_asphalt"] == pytest.approx(0.5 * road, abs=3)
+
+
+def test_night_is_dark_far_away_and_wet_glare_saturates(frame) -> None:
+    night = ConditionModel(["night"]).apply(frame).astype(float)
+    assert night[:60].mean() < 0.25 * frame[:60].mean() and night[-20:].mean() > 0.7 * frame[-20:].mean()
+    wet = ConditionModel(["wet_glare"], seed=2).apply(frame)
+    assert (wet.min(axis=2) == 255).sum() > 1000  # sun reflections clip the camera
+    assert np.percentile(wet, 10) < 0.8 * np.percentile(frame, 10)  # the rest is darker than dry asphalt
+
+
+def test_hard_shadows_are_hard_edged_bands_on_the_lane(ground) -> None:
+    out = ConditionModel(["hard_shadows"], seed=4).ground_map(ground, [_lane()])
+    g = out.image.astype(float).mean(axis=2) / np.maximum(ground.image.astype(float).mean(axis=2), 1.0)
+    assert g.max() <= 1.01 and (g < 0.55).mean() > 0.02
+    assert np.abs(np.diff(g, axis=1)).max() > 0.4  # from sun to shadow within a map pixel or two
+
+
 # ---------------------------------------------------------------- bench-render
 
 

@@ -7,9 +7,14 @@ import numpy as np
 import pytest
 
 from lane_following.synth import (
+    HEADLIGHT_FULL_M,
+    LIGHTING_FAMILIES,
+    NIGHT_AMBIENT,
     RoadScene,
     SceneError,
     ground_to_image,
+    headlight_light,
+    lighting_scenes,
     make_scene_set,
     render_road,
     row_ground_distance,
@@ -234,6 +239,10 @@ def test_clutter_shadows_glare_change_the_image():
     dict(noise_sigma=-1.0),
     dict(width=8),
     dict(shadows=2.5),
+    dict(shadow_bars=21),
+    dict(specular=-1),
+    dict(paint_wear=1.5),
+    dict(headlights=1),
     dict(seed=-1),
     dict(camera_pitch_deg=90.0),
 ])
@@ -258,3 +267,73 @@ def test_scene_set_is_varied_and_reproducible():
     assert make_scene_set(0) == []
     with pytest.raises(SceneError):
         make_scene_set(3, kinds=["fog"])
+
+
+# ---- lighting families (issue 11) ------------------------------------------------
+
+@pytest.mark.parametrize("family", LIGHTING_FAMILIES)
+def test_lighting_families_are_reproducible_and_render(family):
+    scenes = lighting_scenes(family, 4, seed=2)
+    assert scenes == lighting_scenes(family, 4, seed=2) and scenes != lighting_scenes(family, 4, seed=3)
+    assert len({s.seed for s in scenes}) == 4
+    frame = render_road(scenes[0])
+    assert frame.image.shape == (480, 640, 3) and np.isfinite(frame.center_x[300])
+
+
+def test_lighting_family_appearance_is_as_documented():
+    for s in lighting_scenes("overcast", 10):
+        assert 110 <= s.asphalt_brightness <= 135 and 15 <= s.paint_brightness - s.asphalt_brightness <= 40
+    for s in lighting_scenes("bright_concrete", 10):
+        assert 170 <= s.asphalt_brightness <= 200 and s.paint_brightness <= 250
+    assert all(s.specular >= 1 for s in lighting_scenes("wet_glare", 10))
+    assert all(s.shadow_bars >= 2 for s in lighting_scenes("hard_shadows", 10))
+    assert all(s.paint_wear >= 0.5 for s in lighting_scenes("worn_paint", 10))
+    assert all(s.headlights for s in lighting_scenes("night", 10))
+    assert lighting_scenes("night", 0) == []
+    with pytest.raises(SceneError, match="known"):
+        lighting_scenes("fog", 2)
+    with pytest.raises(SceneError):
+        lighting_scenes("night", -1)
+
+
+def test_headlights_light_the_near_road_and_fade_with_distance():
+    scene = RoadScene()
+    light = headlight_light(scene)
+    forward = row_ground_distance(scene)
+    near = int(np.nanargmin(forward))  # the bottom row
+    assert forward[near] < HEADLIGHT_FULL_M and light[near, 320] == pytest.approx(1.0, abs=0.02)
+    column = light[:, 320]
+    ground = np.isfinite(forward)
+    assert np.all(np.diff(column[ground]) >= -1e-6)  # brighter row by row towards the vehicle
+    assert light[near, 0] < light[near, 320]  # and towards the beam's centre
+    assert light.min() >= NIGHT_AMBIENT and light.max() <= 1.0
+    dark = render_road(scene.replace(headlights=True)).image.astype(int)
+    day = render_road(scene).image.astype(int)
+    assert dark[:100].mean() < 0.2 * day[:100].mean() and dark[470:].mean() > 0.8 * day[470:].mean()
+
+
+def test_new_effects_draw_from_their_own_random_streams():
+    """Adding specular reflections only adds light: texture and noise keep their pixels."""
+    base = RoadScene(seed=8, noise_sigma=3.0)
+    plain = render_road(base).image.astype(int)
+    wet = render_road(base.replace(specular=2)).image.astype(int)
+    assert np.all(wet >= plain) and (wet - plain).max() > 100
+    assert np.array_equal(render_road(base.replace(shadow_bars=3, shadow_strength=0.0)).image, plain)
+    assert np.array_equal(render_road(base.replace(paint_wear=0.0)).image, plain)
+
+
+def test_shadow_bars_darken_with_hard_edges_and_wear_takes_paint_contrast():
+    base = RoadScene(seed=4, asphalt_texture=0.0, noise_sigma=0.0)
+    plain = render_road(base).image[:, :, 1].astype(int)
+    bars = render_road(base.replace(shadow_bars=4, shadow_strength=0.6)).image[:, :, 1].astype(int)
+    assert np.all(bars <= plain) and (bars < 0.5 * plain).sum() > 5000
+    ratio = bars[300:] / np.maximum(plain[300:], 1)
+    assert np.abs(np.diff(ratio, axis=0)).max() > 0.4  # a shadow edge within one row: hard
+    frame = render_road(base)
+    worn = render_road(base.replace(paint_wear=0.8)).image[:, :, 1].astype(int)
+    rows = np.arange(250, 480)
+    cols = np.round(frame.right_x[rows]).astype(int)
+    rows, cols = rows[cols < 638], cols[cols < 638]
+    assert np.all(plain[rows, cols] > 200)
+    assert (worn[rows, cols] < plain[rows, cols] - 60).sum() > 20  # the paint is worn in patches
+    assert np.array_equal(worn[:, 300:340], plain[:, 300:340])  # the road between the lines untouched

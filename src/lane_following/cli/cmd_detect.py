@@ -2,9 +2,11 @@
 
 * ``detect --algorithm NAME [--config PRESET] [--debug-out DIR] INPUT...``: preprocessing + detection on
   image files, folders, videos or bags; one JSON object per frame on stdout.
-* ``bench [--json] [--frames N] [--algorithms ...]``: per detector, latency (p50/p99 ms per frame, with and
-  without preprocessing) on synthetic 640x480 frames, and the lane-centre error against the synthetic
-  ground truth on a generated scene set.
+* ``bench [--json] [--frames N] [--algorithms ...] [--threshold-mode fixed|adaptive|both] [--families ...]``:
+  per detector, latency (p50/p99 ms per frame, with and without preprocessing) on synthetic 640x480 frames,
+  the lane-centre error against the synthetic ground truth on a generated scene set, and per lighting
+  family (``lane_following.synth.LIGHTING_FAMILIES``) the share of frames with a lane centre and its error
+  as a percentage of the image width, with the fixed and/or the adaptive marking extraction.
 """
 from __future__ import annotations
 
@@ -51,7 +53,10 @@ def register(subparsers: Any) -> None:
                     "640x480 frames (lane_following.synth.make_scene_set, every kind: straight, curves, dashed, "
                     "missing lines, clutter, shadows, glare, noise, sharp curve, opposing lane, faded, hard), "
                     "then the lane-centre error |cx - true centre| (px, full frame) at the reported row on "
-                    "each scene from a fresh detector: found %, mean and p95. Prints a table.")
+                    "each scene from a fresh detector: found %, mean and p95. Then per lighting family "
+                    "(overcast, bright concrete, dark asphalt, wet glare, hard shadows, worn paint, night): found % "
+                    "and the centre error (mean, p95) in % of the image width, per detector, with the "
+                    "Preprocessor's threshold_mode as configured or as --threshold-mode says. Prints tables.")
     b.add_argument("--frames", type=positive_int, default=300, help="frames timed per detector (default 300)")
     b.add_argument("--scenes", type=positive_int, default=56,
                    help="synthetic scenes rendered (default 56 = 4 per kind)")
@@ -59,12 +64,26 @@ def register(subparsers: Any) -> None:
     b.add_argument("--algorithms", nargs="+", metavar="NAME", help="detectors (default: %s)" % " ".join(CLASSICAL))
     b.add_argument("--config", help="preset YAML or setting name (course, highway), as for detect "
                                     "(default: the cfg defaults)")
+    b.add_argument("--threshold-mode", choices=("fixed", "adaptive", "both"), default=None,
+                   help="marking extraction for every table (fixed: the paper's white threshold; adaptive: local "
+                        "contrast); both: the lighting table once per mode (default: as the preset or cfg says)")
+    b.add_argument("--families", nargs="*", metavar="FAMILY", default=None, choices=_lighting_families(),
+                   help="lighting families to score (default: all of %s; none given: skip the table)"
+                        % ", ".join(_lighting_families()))
+    b.add_argument("--family-scenes", type=positive_int, default=20,
+                   help="synthetic scenes per lighting family (default 20)")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.set_defaults(func=run_bench)
 
 
 def _known() -> List[str]:
     return list(DETECTORS)
+
+
+def _lighting_families() -> Tuple[str, ...]:
+    from lane_following.synth import LIGHTING_FAMILIES
+
+    return LIGHTING_FAMILIES
 
 
 # --------------------------------------------------------------------------
@@ -172,9 +191,18 @@ def centre_error_px(estimate: LaneEstimate, roi: Sequence[int], center_x: np.nda
     return abs(estimate.cx + x0 - truth)
 
 
-def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed: int) -> Dict[str, Any]:
+def _with_mode(pre: Any, threshold_mode: Optional[str]) -> Any:
+    """``pre`` with its marking extraction switched to ``threshold_mode`` (None: unchanged)."""
+    from lane_following.preprocess import Preprocessor
+
+    return pre if threshold_mode is None else Preprocessor(pre.config.replace(threshold_mode=threshold_mode))
+
+
+def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed: int,
+                   threshold_mode: Optional[str] = None) -> Dict[str, Any]:
     """Latency and accuracy of one detector (see the ``bench`` description)."""
     pre, det = setup_pipeline(name, config)
+    pre = _with_mode(pre, threshold_mode)
     results = [pre.process(f.image) for f in frames]  # with this detector's preset's preprocessing
     inputs = [detector_input(det, f.image, r) for f, r in zip(frames, results)]
     for x in inputs[: min(len(inputs), 10)]:  # warm-up: caches, first-call costs (sklearn imports, warp matrix)
@@ -218,6 +246,52 @@ def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed:
                                       for k, v in ((k, np.asarray(v)) for k, v in by_kind.items())}}
 
 
+def bench_lighting(name: str, config: Optional[str], families: Dict[str, List[Any]],
+                   threshold_mode: Optional[str] = None) -> Dict[str, Any]:
+    """Found share and lane-centre error (% of the width) of one detector per lighting family.
+
+    Args:
+        families: family name -> rendered ``SynthFrame`` list.
+        threshold_mode: the Preprocessor's marking extraction (None: the preset's).
+    """
+    pre, det = setup_pipeline(name, config)
+    pre = _with_mode(pre, threshold_mode)
+    out = {}  # type: Dict[str, Dict[str, Any]]
+    for family, frames in families.items():
+        errors = []  # type: List[float]
+        for f in frames:
+            det.reset()  # each scene alone
+            r = pre.process(f.image)
+            err = centre_error_px(det.detect(detector_input(det, f.image, r)).estimate, r.roi, f.center_x)
+            errors.append(100.0 * err / f.image.shape[1])
+        errs = np.asarray(errors)
+        found = errs[np.isfinite(errs)]
+        out[family] = {"scenes": len(errs), "found_frac": float(len(found)) / max(len(errs), 1),
+                       "error_mean_pct": float(found.mean()) if len(found) else float("nan"),
+                       "error_p95_pct": float(np.percentile(found, 95)) if len(found) else float("nan")}
+    return {"algorithm": name, "threshold_mode": threshold_mode or pre.config.threshold_mode, "families": out}
+
+
+def _print_lighting(rows: List[Dict[str, Any]]) -> None:
+    if not rows:
+        return
+    families = list(rows[0]["families"])
+    n = rows[0]["families"][families[0]]["scenes"] if families else 0
+    print("\nlighting families (%d scenes each): found %% / centre error mean / p95 (%% of the image width)" % n)
+    print("%-16s %-9s " % ("family", "mode") + " ".join("%20s" % r["algorithm"] for r in rows
+                                                        if r["threshold_mode"] == rows[0]["threshold_mode"]))
+    for mode in sorted({r["threshold_mode"] for r in rows}, key=lambda m: m != "fixed"):
+        for family in families:
+            cells = []
+            for r in rows:
+                if r["threshold_mode"] != mode:
+                    continue
+                c = r["families"][family]
+                cells.append("%20s" % ("%3.0f%% %6.2f %6.2f" % (100.0 * c["found_frac"], c["error_mean_pct"],
+                                                                 c["error_p95_pct"])).replace("nan", "  -"))
+            print("%-16s %-9s " % (family, mode) + " ".join(cells))
+
+
 class _KindFrame:
     """A SynthFrame plus the name of its scene kind (for the per-kind breakdown)."""
 
@@ -239,11 +313,14 @@ def run_bench(args: argparse.Namespace) -> int:
     kinds = _scene_kinds()
     scenes = make_scene_set(args.scenes, seed=args.seed)
     frames = [_KindFrame(render_road(s), kinds[i % len(kinds)] if kinds else "?") for i, s in enumerate(scenes)]
-    rows = [bench_detector(n, args.config, frames, args.frames) for n in names]
+    main_mode = args.threshold_mode if args.threshold_mode != "both" else None
+    rows = [bench_detector(n, args.config, frames, args.frames, main_mode) for n in names]
+    lighting = _run_lighting(args, names)
     if args.json:
         print(json.dumps({"size": [640, 480], "scenes": len(frames), "seed": args.seed,
-                          "load_average": os.getloadavg()[0],
-                          "config": args.config or "cfg defaults", "results": rows}, indent=1))
+                          "load_average": os.getloadavg()[0], "threshold_mode": args.threshold_mode,
+                          "config": args.config or "cfg defaults", "results": rows, "lighting": lighting},
+                         indent=1))
         return 0
     print("Lane detectors on synthetic 640x480 frames (%d scenes, seed %d, %s); latency over %d frames"
           % (len(frames), args.seed, args.config or "cfg defaults", args.frames))
@@ -267,7 +344,23 @@ def run_bench(args: argparse.Namespace) -> int:
             v = r["error_by_kind_mean_px"].get(k)
             cells.append("%15s" % ("-" if v is None else "%.2f" % v))
         print("%-16s " % k + " ".join(cells))
+    _print_lighting(lighting)
     return 0
+
+
+def _run_lighting(args: argparse.Namespace, names: List[str]) -> List[Dict[str, Any]]:
+    """The lighting-family rows: one per (mode, detector), fixed first."""
+    from lane_following.synth import LIGHTING_FAMILIES, lighting_scenes, render_road
+
+    families = list(LIGHTING_FAMILIES) if args.families is None else list(args.families)
+    unknown = [f for f in families if f not in LIGHTING_FAMILIES]
+    if unknown:
+        raise ValueError("unknown lighting families %s; known: %s" % (unknown, ", ".join(LIGHTING_FAMILIES)))
+    if not families:
+        return []
+    frames = {f: [render_road(s) for s in lighting_scenes(f, args.family_scenes, seed=args.seed)] for f in families}
+    modes = ["fixed", "adaptive"] if args.threshold_mode == "both" else [args.threshold_mode]
+    return [bench_lighting(n, args.config, frames, m) for m in modes for n in names]
 
 
 def _scene_kinds() -> Tuple[str, ...]:

@@ -4,7 +4,8 @@
   section V) over images, folders, videos or bags; writes one PNG per frame and
   ``summary.json``.
 * ``bench-preprocess``: per-frame latency (p50/p99 ms) on synthetic 640x480 frames,
-  for the default config and with the perspective warp and Canny on.
+  for the default config (adaptive marking extraction), the fixed threshold, and with the
+  perspective warp and Canny on.
 * ``make-test-data --out test/data``: the recorded test frames (a ROS 1 bag of
   synthetic frames plus a JSON ground-truth sidecar), deterministically.
 * ``synth-frames --out DIR``: synthetic frames as PNGs plus their ground truth.
@@ -58,7 +59,8 @@ def register(subparsers: Any) -> None:
     b = subparsers.add_parser(
         "bench-preprocess", help="Preprocessor latency on synthetic 640x480 frames",
         description="Time Preprocessor.process on synthetic 640x480 road frames (varied scenes) for the "
-                    "default config and with warp+canny on; prints p50/p99/mean/max in ms per frame.")
+                    "default config (adaptive marking extraction), the fixed threshold and with warp+canny on; "
+                    "prints p50/p99/mean/max in ms per frame.")
     b.add_argument("--frames", type=positive_int, default=300, help="frames timed per config (default 300)")
     b.add_argument("--scenes", type=positive_int, default=14,
                    help="distinct synthetic frames cycled through (default 14)")
@@ -161,7 +163,8 @@ def _stats(times_ms: List[float]) -> Dict[str, float]:
 # --------------------------------------------------------------------------
 
 BENCH_CONFIGS = (
-    ("default", {}),
+    ("default", {}),  # adaptive marking extraction (the cfg default)
+    ("fixed", {"threshold_mode": "fixed"}),  # the paper's white threshold
     ("warp+canny", {"warp_enable": True, "canny_enable": True}),
     ("mask+warp+canny", {"mask_enable": True, "warp_enable": True, "canny_enable": True}),
 )

@@ -3,14 +3,18 @@
 The paper's course "simulates real-world adverse conditions such as potholes, sharp curves, faded and narrow
 lane markings, cracks, and extraneous lines ... tree shadows, sun glare, and puddles" (section III-A), and
 its runs spanned "varying weather conditions (sunny to cloudy), showcasing the adaptability of each
-algorithm" (section VIII).  :data:`CONDITIONS` names them; :class:`ConditionModel` applies a selection:
+algorithm" (section VIII).  The lighting families of ``lane_following.synth`` (issue 11: the light a fixed
+white threshold cannot serve) have conditions of the same names here: ``overcast``, ``bright_concrete``,
+``dark_asphalt``, ``wet_glare``, ``hard_shadows``, ``night``; the synthetic family ``worn_paint`` is
+``faded_paint`` here.  :data:`CONDITIONS` names them all; :class:`ConditionModel` applies a selection:
 
 - static effects are baked once into the top-down texture (:meth:`ConditionModel.ground_map`): faded paint,
-  puddles (bright specular sky reflections with a dark wet rim), potholes, tree shadows;
+  puddles (bright specular sky reflections with a dark wet rim), potholes, tree shadows, hard shadow bands;
 - image-space effects run per frame (:meth:`ConditionModel.apply`), each well under a millisecond on a
-  640x480 frame: exposure (sunny / cloudy / time-varying light) as one per-channel look-up table, sun glare
-  (a cached additive veil + bloom + flare ghosts, scaled by how directly the lane heads into the sun), blur,
-  sensor noise (offsets into a cached noise bank);
+  640x480 frame: exposure (sunny / cloudy / overcast / bright concrete / dark asphalt / wet / time-varying
+  light) as one per-channel look-up table, sun glare (a cached additive veil + bloom + flare ghosts, scaled
+  by how directly the lane heads into the sun), specular reflections on a wet road (cached, they move with
+  the camera), headlights at night (a cached light map), blur, sensor noise (offsets into a cached noise bank);
 - potholes also jolt the camera (:meth:`ConditionModel.jolt`, pitch and roll from a damped response to each
   wheel dropping into a hole).
 
@@ -76,7 +80,22 @@ CONDITIONS: Dict[str, ConditionSpec] = {spec.name: spec for spec in (
     ConditionSpec("blur", ("image",), "defocus / motion blur, Gaussian sigma 1.3 px"),
     ConditionSpec("varying_light", ("image",), "exposure drifting over time (passing clouds, auto-exposure), "
                                                "gain 0.68-1.32"),
+    ConditionSpec("overcast", ("image",), "flat overcast light: contrast cut to 0.3 around grey 130, so paint is "
+                                          "only 30-40 grey levels above the road and below a fixed threshold"),
+    ConditionSpec("bright_concrete", ("image",), "a light concrete surface: road at grey 175-185, paint 45 "
+                                                 "levels above it (a fixed threshold passes the whole road)"),
+    ConditionSpec("dark_asphalt", ("image",), "fresh dark asphalt at dusk: everything at 0.5 of its brightness"),
+    ConditionSpec("wet_glare", ("image",), "wet road: darker asphalt and dull paint (0.6), and two broad specular "
+                                           "reflections of a low sun that saturate the camera"),
+    ConditionSpec("hard_shadows", ("ground",), "hard-edged shadow bands across the road (poles, buildings), "
+                                               "0.5-2.5 m wide, 35-50 % light"),
+    ConditionSpec("night", ("image",), "night: only the headlights light the road, fully up to 3 m ahead and "
+                                       "with the square of the distance beyond, 8 % ambient"),
 )}
+
+# Exposure look-up curves of the lighting conditions: out = gain * in + offset (before the global gain).
+_EXPOSURE = {"overcast": (0.3, 91.0), "bright_concrete": (0.35, 148.0), "dark_asphalt": (0.5, 0.0),
+             "wet_glare": (0.6, 0.0)}
 
 
 def parse_condition_names(names: Union[str, Sequence[str], None]) -> Tuple[str, ...]:
@@ -143,6 +162,7 @@ class ConditionModel:
         self._pothole_u = rng.uniform(0.15, 0.85, size=4096)  # position within each 30 m cell
         self._pothole_side = np.where(rng.uniform(size=4096) < 0.5, -1.0, 1.0)  # -1 left, +1 right track
         self._glare: Dict[Tuple[int, int], np.ndarray] = {}
+        self._lighting: Dict[str, Dict[Tuple[int, int], np.ndarray]] = {}
         self._noise: Dict[Tuple[int, int], Tuple[np.ndarray, np.ndarray]] = {}
         self._static_lut = self._tone_lut(1.0)
 
@@ -261,6 +281,8 @@ class ConditionModel:
         if self.has("tree_shadows"):
             for c in self._places(ground, lane_list, rng, per_m=1.0 / 14.0, lateral=(-5.0, 5.0), default=8):
                 _tree_shadow(img, c, ppm, rng)
+        if self.has("hard_shadows"):
+            _hard_shadows(img, ground, lane_list, ppm, np.random.default_rng([self.seed, 0x5A0E]))
         return ground.with_image(img, name=ground.name + "+" + "+".join(self.ground_names))
 
     @staticmethod
@@ -295,6 +317,10 @@ class ConditionModel:
             for c, tint in enumerate((1.05, 1.0, 0.94)):
                 chans[c] = (chans[c] * 0.7 + 25.0) * tint
             touched = True
+        for name, (k, offset) in _EXPOSURE.items():
+            if self.has(name):
+                chans = [ch * k + offset for ch in chans]
+                touched = True
         if not touched:
             return None
         lut = np.stack([np.clip(ch * gain, 0, 255) for ch in chans], axis=-1)
@@ -341,6 +367,10 @@ class ConditionModel:
         lut = self._static_lut if gain == 1.0 else self._tone_lut(gain)
         if lut is not None:
             out = cv2.LUT(out, lut)
+        if self.has("night"):
+            out = cv2.multiply(out, self._cached("night", out.shape[0], out.shape[1]), scale=1.0 / 255.0)
+        if self.has("wet_glare"):
+            out = cv2.add(out, self._cached("wet_glare", out.shape[0], out.shape[1]))
         if self.has("sun_glare"):
             k = self.glare_strength(s)
             if k > 1e-3:
@@ -357,6 +387,20 @@ class ConditionModel:
             out = cv2.add(out, pos[oy:oy + h, ox:ox + w])
             out = cv2.subtract(out, neg[oy:oy + h, ox:ox + w], dst=out)
         return out if out is not frame else frame.copy()
+
+    def _cached(self, name: str, h: int, w: int) -> np.ndarray:
+        """``(h, w, 3) uint8`` per-size image of a lighting condition: the night light map (255 = full
+        light) or the wet road's specular reflections (additive)."""
+        key = (h, w)
+        cache = self._lighting.setdefault(name, {})
+        img = cache.get(key)
+        if img is None:
+            if name == "night":
+                img = _night_light(h, w)
+            else:
+                img = _specular(h, w, np.random.default_rng([self.seed, 0x3E7]))
+            cache[key] = img
+        return img
 
     def _glare_image(self, h: int, w: int) -> np.ndarray:
         key = (h, w)
@@ -397,6 +441,52 @@ def _glare(h: int, w: int, uv_frac: Tuple[float, float]) -> np.ndarray:
         g += amp * np.exp(-(d2 / (rad * rad)) ** 2)
     base = np.clip(g, 0, 255)
     return cv2.merge([np.clip(base * c, 0, 255).astype(np.uint8) for c in (0.85, 0.95, 1.0)])
+
+
+def _night_light(h: int, w: int) -> np.ndarray:
+    """``(h, w, 3) uint8`` headlight light map (255 = daylight) for the ACTor camera scaled to ``w`` x ``h``."""
+    from lane_following.synth import RoadScene, headlight_light
+
+    scene = RoadScene(width=w, height=h, focal_px=440.0 * w / 640.0)
+    light = np.round(255.0 * headlight_light(scene)).astype(np.uint8)
+    return cv2.merge([light, light, light])
+
+
+def _specular(h: int, w: int, rng: np.random.Generator) -> np.ndarray:
+    """``(h, w, 3) uint8`` additive specular reflections of a low sun on a wet road: two broad patches in the
+    lower half of the frame, bright enough to saturate (warm-white)."""
+    yy = np.arange(h, dtype=np.float32)[:, None]
+    xx = np.arange(w, dtype=np.float32)[None, :]
+    g = np.zeros((h, w), np.float32)
+    for _ in range(2):
+        gu, gv = rng.uniform(0.2, 0.8) * w, rng.uniform(0.55, 0.85) * h
+        sx, sy = rng.uniform(0.1, 0.16) * w, rng.uniform(0.12, 0.22) * h
+        g += rng.uniform(200.0, 280.0) * np.exp(-0.5 * ((yy - gv) / sy) ** 2) * np.exp(-0.5 * ((xx - gu) / sx) ** 2)
+    return cv2.merge([np.clip(g * c, 0, 255).astype(np.uint8) for c in (0.9, 0.97, 1.0)])
+
+
+def _hard_shadows(img: np.ndarray, ground: GroundMap, lanes: Sequence[Lane], ppm: float,
+                  rng: np.random.Generator) -> None:
+    """Hard-edged shadow bands across the lanes, one per 10 m of lane (in place)."""
+    centres = []  # (world x, y, band direction)
+    for lane in lanes:
+        for _ in range(max(1, int(round(lane.length_m / 10.0)))):
+            x, y, yaw = lane.pose_at(float(rng.uniform(0, lane.length_m)))
+            centres.append((x, y, yaw + math.pi / 2 + math.radians(rng.uniform(-40.0, 40.0))))
+    if not lanes:
+        for _ in range(8):
+            p = ground.pixel_to_world(np.array([[rng.uniform(0, ground.width), rng.uniform(0, ground.height)]]))[0]
+            centres.append((float(p[0]), float(p[1]), float(rng.uniform(0, math.pi))))
+    mask = np.zeros(img.shape[:2], np.uint8)
+    for x, y, ang in centres:
+        half_len, half_w = 6.0, 0.5 * rng.uniform(0.5, 2.5)
+        u, n = np.array([math.cos(ang), math.sin(ang)]), np.array([-math.sin(ang), math.cos(ang)])
+        c = np.array([x, y])
+        corners = np.array([c + a * half_len * u + b * half_w * n for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        cv2.fillPoly(mask, [paint.to_cv_points(ground.world_to_pixel(corners))], 255, cv2.LINE_AA, paint.SHIFT)
+    light = float(rng.uniform(0.35, 0.5))
+    a = mask.astype(np.float32) * np.float32((1.0 - light) / 255.0)
+    img[:] = np.clip(img.astype(np.float32) * (1.0 - a)[..., None] + 0.5, 0, 255).astype(np.uint8)
 
 
 def _fade_paint(img: np.ndarray, ppm: float, rng: np.random.Generator) -> None:
