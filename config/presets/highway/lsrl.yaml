@@ -11,7 +11,8 @@
 preprocessor:
   crop_top_frac: 0.63     # just below the horizon: no cars or trees at the vanishing point
   crop_bottom_frac: 0.92  # above the hood of the 1280x720 camera
-  # Yellow paint is ~185-200 in grey; sunlit concrete (test1, test5) ~170-200: 190 keeps the yellow edge.
+  # threshold_lower applies with threshold_mode: fixed only (the default is adaptive: local contrast, any light).
+  # Fixed: yellow paint is ~185-200 in grey; sunlit concrete (test1, test5) ~170-200: 190 keeps the yellow edge.
   threshold_lower: 190
   mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
   mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
