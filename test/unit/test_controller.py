@@ -13,6 +13,7 @@ from typing import Callable, List, Optional
 
 import pytest
 
+from controller_drive import drive_frames
 from lane_following.control.controller import (
     Command,
     Event,
@@ -42,19 +43,7 @@ def drive(core: VehicleControllerCore, estimate: Callable[[float], Optional[Lane
 
     ``estimate(t)`` returns the estimate captured at ``t``, or None for a dropped frame.
     """
-    frames = [start + i / fps for i in range(int(duration * fps) + 1)]
-    ticks = [start + i * core.timer_period for i in range(int(duration / core.timer_period) + 1)]
-    out = []  # type: List[Command]
-    for t, kind in sorted([(t, 0) for t in frames] + [(t, 1) for t in ticks]):
-        if kind == 0:
-            e = estimate(t)
-            if e is not None:
-                out.append(core.on_lane_center(e, t, t))
-        else:
-            c = core.on_timer(t)
-            if c is not None:
-                out.append(c)
-    return out
+    return drive_frames(core, lambda i, t: estimate(t), start, int(duration * fps) + 1, duration, fps)
 
 
 @pytest.fixture

@@ -13,6 +13,7 @@ from typing import Callable, List, Optional
 import pytest
 
 from conftest import REPO
+from controller_drive import drive_frames
 from lane_following.control.controller import (
     ENABLE_RETRY,
     ENABLE_WAIT,
@@ -45,20 +46,7 @@ NO_LINES = LaneEstimate.none(W, H)
 def drive(core: VehicleControllerCore, estimate: Callable[[int, float], Optional[LaneEstimate]], start: float,
           duration: float) -> List[Command]:
     """Frames ``estimate(i, t)`` (captured and received at t) at 30 Hz and timer ticks, in time order."""
-    frames = [(start + i * DT, 0, i) for i in range(int(round(duration * FPS)) + 1)]
-    n_ticks = int(duration / core.timer_period) + 1
-    ticks = [(start + k * core.timer_period, 1, k) for k in range(n_ticks)]
-    out = []  # type: List[Command]
-    for t, kind, i in sorted(frames + ticks):
-        if kind == 0:
-            e = estimate(i, t)
-            if e is not None:
-                out.append(core.on_lane_center(e, t, t))
-        else:
-            c = core.on_timer(t)
-            if c is not None:
-                out.append(c)
-    return out
+    return drive_frames(core, estimate, start, int(round(duration * FPS)) + 1, duration, FPS)
 
 
 def rearm(core: VehicleControllerCore) -> List[Event]:
