@@ -68,6 +68,7 @@ import numpy as np
 from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 __all__ = [
+    "OPENCV_THREADS",
     "THRESHOLD_MODES",
     "PreprocessConfig",
     "PreprocessError",
@@ -87,6 +88,10 @@ Roi = Tuple[int, int, int, int]  # x0, y0, x1, y1 (px, exclusive ends) in the in
 _MIN_AREA_FRAC = 1e-4  # a polygon/quad smaller than this fraction of the ROI is degenerate
 _MAX_CACHED_SIZES = 8  # input sizes whose masks/matrices are kept (a node sees one size)
 THRESHOLD_MODES = ("adaptive", "fixed")
+# OpenCV threads the preprocessor node uses: every call here works on a band of a few dozen rows, where
+# handing work to a pool costs more than it saves (measured 1.4 ms p50 with 1 thread, 2.8 ms with 2 on
+# 2 cores), and the detector and controller need the other core.
+OPENCV_THREADS = 1
 _ELONGATION_BLOCK_PX = 2  # block size (px) at which keep_elongated labels the regions
 
 

@@ -27,7 +27,7 @@ from lane_following.cli.argtypes import nonneg_int, positive_int, seed_int
 from lane_following.cli.inputs import add_allow_truncated, report_truncated
 from lane_following.evaluation.labels import culane_lines_text, tusimple_record
 from lane_following.frames import iter_frames, write_image_bag
-from lane_following.preprocess import PreprocessConfig, Preprocessor
+from lane_following.preprocess import OPENCV_THREADS, PreprocessConfig, Preprocessor
 from lane_following.synth import RoadScene, make_scene_set, render_road
 
 TEST_BAG = "synthetic_frames.bag"
@@ -64,6 +64,9 @@ def register(subparsers: Any) -> None:
     b.add_argument("--frames", type=positive_int, default=300, help="frames timed per config (default 300)")
     b.add_argument("--scenes", type=positive_int, default=14,
                    help="distinct synthetic frames cycled through (default 14)")
+    b.add_argument("--threads", type=positive_int, default=OPENCV_THREADS,
+                   help="OpenCV threads (default %d, what the preprocessor node uses: its bands are too small "
+                        "for a thread pool to pay, and the other nodes need the other cores)" % OPENCV_THREADS)
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.set_defaults(func=run_bench)
 
@@ -174,6 +177,7 @@ def run_bench(args: argparse.Namespace) -> int:
     if args.frames < 1 or args.scenes < 1:
         raise ValueError("--frames and --scenes must be >= 1")
     images = [render_road(s).image for s in make_scene_set(args.scenes, seed=0)]
+    cv2.setNumThreads(args.threads)
     rows = []
     for name, changes in BENCH_CONFIGS:
         pre = Preprocessor(PreprocessConfig(**changes))
@@ -189,10 +193,11 @@ def run_bench(args: argparse.Namespace) -> int:
         row.update(_stats(times))
         rows.append(row)
     if args.json:
-        print(json.dumps({"size": [640, 480], "opencv_threads": cv2.getNumThreads(), "results": rows}, indent=1))
+        print(json.dumps({"size": [640, 480], "opencv_threads": cv2.getNumThreads(),
+                          "load_average": list(os.getloadavg()), "results": rows}, indent=1))
         return 0
-    print("Preprocessor.process on 640x480 synthetic frames (%d scenes, OpenCV threads %d)"
-          % (len(images), cv2.getNumThreads()))
+    print("Preprocessor.process on 640x480 synthetic frames (%d scenes, OpenCV threads %d, load average %.2f)"
+          % (len(images), cv2.getNumThreads(), os.getloadavg()[0]))
     print("%-16s %7s %9s %9s %9s %9s" % ("config", "frames", "p50 ms", "p99 ms", "mean ms", "max ms"))
     for r in rows:
         print("%-16s %7d %9.3f %9.3f %9.3f %9.3f" % (r["config"], r["frames"], r["p50"], r["p99"], r["mean"], r["max"]))

@@ -17,12 +17,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import cv2
 import rospy
 from sensor_msgs.msg import Image
 
 from lane_following.cfg import PreprocessorConfig as PreprocessorCfgType
 from lane_following.imgmsg import ImageFormatError, image_to_bgr, image_to_mono8
-from lane_following.preprocess import PreprocessConfig, Preprocessor
+from lane_following.preprocess import OPENCV_THREADS, PreprocessConfig, Preprocessor
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg
 
 
@@ -68,6 +69,7 @@ def _to_bgr_or_mono(msg: Image) -> Any:
 
 def main() -> None:
     rospy.init_node("preprocessor")
+    cv2.setNumThreads(OPENCV_THREADS)
     PreprocessorNode()
     freeze_gc()
     rospy.spin()
