@@ -56,6 +56,8 @@ CLUSTER_COLOURS = (GREEN, RED, CYAN, MAGENTA, ORANGE, BLUE)
 # Estimates
 # --------------------------------------------------------------------------
 
+SIDE_SLOPE = 0.2  # |dx/dy| above which a line's lean (not its position) tells which side it is
+
 def make_estimate(status: LaneStatus, cx: float, cy: float, image: np.ndarray,
                   lines: Sequence[Segment] = ()) -> LaneEstimate:
     """A :class:`LaneEstimate` for ``image`` (``(H, W)``) with the status's confidence.
@@ -279,6 +281,50 @@ def clusters_nearest_bottom(points: np.ndarray, labels: np.ndarray, count: int =
     # Ties broken by label so the order is deterministic.
     candidates.sort(key=lambda c: (-c[0], c[1]))
     return [c[2] for c in candidates[:count]]
+
+
+def clusters_innermost_pair(points: np.ndarray, labels: np.ndarray, width: int, height: int,
+                            min_points: int = 1) -> List[np.ndarray]:
+    """The ego lane's lines: the innermost cluster on each side of the image centre (one when a side has none).
+
+    A cluster is a left or a right line by its lean (in perspective a right line leans right toward the
+    bottom, ``dx/dy > 0``) when its least-squares fit is steeper than ``SIDE_SLOPE`` in ``|dx/dy|``, else
+    by where its lowest point lies against the centre column.  On each side the line nearest the centre
+    at the bottom row (its fit extended there) is the ego lane's: a kerb, a concrete patch or the next
+    lane's line beyond it is further out.  This is what ``clusters_nearest_bottom`` gets wrong when an
+    outer edge (a patch, a verge) reaches lower in the image than the ego lane's dashed line.
+
+    Args:
+        points: ``(M, 2)`` ``x, y`` (px).
+        labels: ``(M,)`` int cluster labels (-1 = noise).
+        width, height: of the image (px).
+        min_points: smallest cluster kept.
+
+    Returns:
+        ``[left, right]`` point arrays; ``[innermost]`` when only one side has clusters (two lines on one
+        side are not a lane: the inner one is the ego lane's line); ``[]`` without clusters.
+    """
+    mid = (width - 1) / 2.0
+    bottom = float(height - 1)
+    left = []  # type: List[Tuple[float, int, np.ndarray]]
+    right = []  # type: List[Tuple[float, int, np.ndarray]]
+    for label in np.unique(labels):
+        if label < 0:
+            continue
+        pts = points[labels == label]
+        if len(pts) < max(1, min_points):
+            continue
+        fit = fit_x_of_y(pts)
+        low = pts[int(np.argmax(pts[:, 1]))]
+        x_bottom = fit[0] * bottom + fit[1] if fit is not None else float(low[0])
+        if fit is not None and abs(fit[0]) > SIDE_SLOPE:
+            is_right = fit[0] > 0
+        else:
+            is_right = float(low[0]) > mid
+        (right if is_right else left).append((abs(x_bottom - mid), int(label), pts))
+    left.sort(key=lambda c: (c[0], c[1]))
+    right.sort(key=lambda c: (c[0], c[1]))
+    return [side[0][2] for side in (left, right) if side]
 
 
 def two_line_centre(clusters: Sequence[np.ndarray], fits: Sequence[Optional[Tuple[float, float]]],

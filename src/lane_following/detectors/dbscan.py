@@ -6,12 +6,16 @@
 3. The segments are drawn into a blank image and a downsampled subset of their pixels is clustered by
    scikit-learn's ``DBSCAN(eps, min_samples)``.
 4. The two clusters (with at least ``min_cluster_points``) reaching nearest the bottom of the image, i.e.
-   directly in front of the vehicle, are the lane lines. The lane centre is the mean of the two lines'
-   least-squares fits evaluated at one row, the mean centroid row moved into the rows both clusters
-   reach, or into the shorter cluster's rows when they share none (``centre_mode = common_row``, the
-   default), or, literally as in the paper, the mean of the two centroids (``centre_mode = centroid``). The
-   centroids of a dashed and a solid line, or of two lines clipped unequally by the image border,
-   lie at different rows, which biased the literal mean by ~15 px on the synthetic course frames.
+   directly in front of the vehicle, are the lane lines (``line_pair = nearest_bottom``, the paper); or
+   (``line_pair = innermost``) the innermost cluster on each side of the centre column, and only the
+   innermost one when one side has none: on real roads a kerb, a barrier's foot or a concrete patch beyond
+   the ego lane's line often reaches lower in the image than the ego lane's dashed line. The lane centre
+   is the mean of the two lines' least-squares fits evaluated at one row, the mean centroid row moved into
+   the rows both clusters reach, or into the shorter cluster's rows when they share none
+   (``centre_mode = common_row``, the default), or, literally as in the paper, the mean of the two
+   centroids (``centre_mode = centroid``). The centroids of a dashed and a solid line, or of two lines
+   clipped unequally by the image border, lie at different rows, which biased the literal mean by ~15 px
+   on the synthetic course frames.
 5. With a single cluster, the centre is its centroid moved toward the lane by a perspective-aware static
    offset (the REU node steered away from the single line).
 
@@ -30,7 +34,8 @@ from lane_following.detectors.base import LaneDetector, LaneEstimate, LaneStatus
 from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 CENTRE_MODES = ("centroid", "common_row")
-SIDE_SLOPE = 0.2  # |dx/dy| above which a single line's lean (not its position) tells which side it is
+LINE_PAIRS = ("nearest_bottom", "innermost")
+SIDE_SLOPE = common.SIDE_SLOPE
 
 
 @dataclass(frozen=True)
@@ -57,12 +62,15 @@ class DbscanConfig(ConfigBase):
     min_samples: int = cfg_field(3, 1, 100)
     min_cluster_points: int = cfg_field(10, 1, 10000)
     centre_mode: str = cfg_field("common_row")
+    line_pair: str = cfg_field("nearest_bottom")
     offset_top_frac: float = cfg_field(0.28, 0.0, 1.0)
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
 
     def check(self) -> None:
         if self.centre_mode not in CENTRE_MODES:
             raise ConfigError("DbscanConfig.centre_mode must be one of %s, got %r" % (CENTRE_MODES, self.centre_mode))
+        if self.line_pair not in LINE_PAIRS:
+            raise ConfigError("DbscanConfig.line_pair must be one of %s, got %r" % (LINE_PAIRS, self.line_pair))
 
 
 @register
@@ -107,7 +115,10 @@ class DbscanDetector(LaneDetector):
         drawn = common.rasterize_segments(segs, image.shape, cfg.line_thickness_px)
         points = common.downsample_points(common.mask_points(drawn), cfg.percent_downsample, cfg.max_points)
         labels = self.cluster(points)
-        chosen = common.clusters_nearest_bottom(points, labels, 2, cfg.min_cluster_points)
+        if cfg.line_pair == "innermost":
+            chosen = common.clusters_innermost_pair(points, labels, w, h, cfg.min_cluster_points)
+        else:
+            chosen = common.clusters_nearest_bottom(points, labels, 2, cfg.min_cluster_points)
         fits = [common.fit_x_of_y(c) for c in chosen]
         if not chosen:
             est = LaneEstimate.none(w, h)

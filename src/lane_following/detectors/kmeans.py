@@ -45,6 +45,7 @@ class KMeansConfig(ConfigBase):
     lane_width_frac: float = cfg_field(0.81, 0.0, 2.0)
     warm_start: bool = cfg_field(True)
     max_held_frames: int = cfg_field(30, 0, 10000)
+    row_fit: bool = cfg_field(False)
 
 
 def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
@@ -102,13 +103,14 @@ class KMeansDetector(LaneDetector):
         half = int(round(cfg.band_half_frac * h))
         return row, max(0, row - half), min(h, row + half + 1)
 
-    def _points(self, image: np.ndarray, r0: int, r1: int) -> Tuple[np.ndarray, np.ndarray, bool]:
+    def _points(self, image: np.ndarray, r0: int, r1: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
         """White pixels of the band after filtering.
 
         Returns:
             x (px, float64) of the kept white pixels, one entry per pixel (so a column white in several
-            band rows weighs more); x of every white column of the band (for the debug image); and
-            whether every band row was saturated (more than ``max_white_frac`` white).
+            band rows weighs more); their rows y (px, float64, in the image) when ``row_fit`` is on (else
+            empty); x of every white column of the band (for the debug image); and whether every band row
+            was saturated (more than ``max_white_frac`` white).
         """
         cfg = self.config
         w = image.shape[1]
@@ -118,7 +120,8 @@ class KMeansDetector(LaneDetector):
         # A row mostly white is glare or a puddle, not paint: drop it.
         rows_ok = white_per_row <= cfg.max_white_frac * w
         if not np.any(rows_ok):
-            return common.EMPTY_POINTS[:, 0].astype(np.float64), all_x, bool(np.any(white_per_row))
+            empty = common.EMPTY_POINTS[:, 0].astype(np.float64)
+            return empty, empty, all_x, bool(np.any(white_per_row))
         # Runs of white along a row narrower than paint are speckle or cracks; wider ones are blobs,
         # stop bars or crosswalks (the paper's "extraneous white features").
         kept = keep_runs(band[rows_ok], cfg.min_run_px, cfg.max_run_frac * w)
@@ -126,16 +129,32 @@ class KMeansDetector(LaneDetector):
         # Column histogram limit: paint continues across the band rows, isolated specks do not.
         need = max(1, int(math.ceil(cfg.column_min_frac * kept.shape[0] - 1e-9)))
         cols = np.flatnonzero(counts >= need)
-        xs = np.repeat(cols, counts[cols]).astype(np.float64)
+        if cfg.row_fit:
+            # Every kept pixel of the kept columns with its row, column-major so the subsampling below
+            # thins each column evenly like the histogram path.
+            sel = kept[:, cols]
+            ci, ri = np.nonzero(sel.T)
+            xs = cols[ci].astype(np.float64)
+            ys = (np.flatnonzero(rows_ok)[ri] + r0).astype(np.float64)
+        else:
+            xs = np.repeat(cols, counts[cols]).astype(np.float64)
+            ys = common.EMPTY_POINTS[:, 0].astype(np.float64)
         if len(xs) > cfg.max_points:
-            xs = xs[np.linspace(0, len(xs) - 1, cfg.max_points).round().astype(np.int64)]
-        return xs, all_x, False
+            pick = np.linspace(0, len(xs) - 1, cfg.max_points).round().astype(np.int64)
+            xs = xs[pick]
+            ys = ys[pick] if len(ys) else ys
+        return xs, ys, all_x, False
 
-    def _centroids(self, xs: np.ndarray) -> np.ndarray:
-        """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``."""
+    def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int) -> np.ndarray:
+        """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``.
+
+        With ``row_fit`` (``ys`` given), each centroid is its cluster's least-squares line ``x(y)`` at the
+        search row instead of the cluster's mean x: in a tall band a line's pixels span many rows, and
+        in perspective their mean x is the line's x at their mean row, which moves with the dashes.
+        """
         if len(np.unique(xs)) < 2:
             # K-Means cannot make two clusters of one distinct value.
-            return np.array([float(xs.mean())])
+            return np.array([self._x_at_row(xs, ys, row)])
         init = "k-means++"  # type: object
         if self.config.warm_start and self._left is not None and self._right is not None \
                 and self._right > self._left:
@@ -143,8 +162,19 @@ class KMeansDetector(LaneDetector):
         km = KMeans(n_clusters=2, init=init, n_init=1, algorithm="lloyd", random_state=RANDOM_STATE)
         with common.sklearn_single_thread():
             km.fit(xs.reshape(-1, 1))
-        centres = np.sort(km.cluster_centers_.reshape(-1))
-        return centres
+        if len(ys) == 0:
+            return np.sort(km.cluster_centers_.reshape(-1))
+        labels = km.labels_
+        return np.sort(np.array([self._x_at_row(xs[labels == k], ys[labels == k], row)
+                                 for k in range(2) if np.any(labels == k)]))
+
+    @staticmethod
+    def _x_at_row(xs: np.ndarray, ys: np.ndarray, row: int) -> float:
+        """x (px) of the points ``xs, ys`` at ``row``: their line's, or their mean x (no rows, or one row)."""
+        if len(ys) == 0:
+            return float(xs.mean())
+        fit = common.fit_x_of_y(np.stack([xs, ys], 1))
+        return float(xs.mean()) if fit is None else float(fit[0] * row + fit[1])
 
     # -- detection ------------------------------------------------------------
 
@@ -152,13 +182,13 @@ class KMeansDetector(LaneDetector):
         cfg = self.config  # type: KMeansConfig
         h, w = image.shape
         row, r0, r1 = self._search_rows(h)
-        xs, all_x, saturated = self._points(image, r0, r1)
+        xs, ys, all_x, saturated = self._points(image, r0, r1)
         centres = np.zeros(0)
         if len(xs) == 0:
             est = self._held_estimate(image, row)
         else:
             self._held = 0
-            centres = self._centroids(xs)
+            centres = self._centroids(xs, ys, row)
             gap = cfg.min_lane_gap_frac * w
             if len(centres) == 2 and centres[1] - centres[0] >= gap and centres[1] - centres[0] > 0:
                 self._left, self._right = float(centres[0]), float(centres[1])
@@ -166,7 +196,7 @@ class KMeansDetector(LaneDetector):
                 self._assumed = None
                 status = LaneStatus.TWO_LINES
             else:
-                side = self._one_line(float(xs.mean()), w)
+                side = self._one_line(self._x_at_row(xs, ys, row), w)
                 status = LaneStatus.ONE_LINE
             assert self._left is not None and self._right is not None
             cx = 0.5 * (self._left + self._right)
