@@ -95,3 +95,36 @@ def test_video_clip_tracks_the_lane(name: str, highway) -> None:
     if name in ("lsrl", "dbscan"):
         # Solid right line, dashed left line: both are found on (nearly) every frame.
         assert statuses.count(LaneStatus.TWO_LINES) >= 0.9 * len(statuses)
+
+
+ROAD_TWO_LINES_MIN = 0.9  # issue 11's target on the stills and the clips' frames with the highway preset
+
+
+@pytest.mark.parametrize("name", ("kmeans", "dbscan"))
+def test_both_lines_on_nine_in_ten_road_frames(name: str, highway) -> None:
+    """TWO_LINES on >= 90 % of the 23 stills plus every frame of the clips (each clip through one detector),
+    with the centre consistent from frame to frame on >= 95 % of the clips' frames that have one."""
+    frames_mod = pytest.importorskip("lane_following.frames")
+    consistency = pytest.importorskip("lane_following.evaluation.consistency")
+    pre, det = highway(name)
+    two = total = outliers = with_centre = 0
+    for path in sorted(ROAD.glob("udacity_*/*.jpg")):
+        det.reset()
+        two += det.detect(pre.process(_image(str(path.relative_to(ROAD)))).image).estimate.status \
+            == LaneStatus.TWO_LINES
+        total += 1
+    clips = sorted((ROAD / "clips").glob("*.mp4"))
+    for clip in clips:
+        det.reset()
+        centres = []
+        for frame in frames_mod.iter_frames([str(clip)], allow_truncated=True):
+            est = det.detect(pre.process(frame.image).image).estimate
+            two += est.status == LaneStatus.TWO_LINES
+            total += 1
+            centres.append(est.cx / est.width if est.has_center else float("nan"))
+        c = consistency.clip_consistency(centres)
+        outliers += c.outliers
+        with_centre += c.with_centre
+    assert total >= 23 + 100 * len(clips) // 2
+    assert two >= ROAD_TWO_LINES_MIN * total, "%s: TWO_LINES on %d of %d frames" % (name, two, total)
+    assert outliers <= 0.05 * with_centre, "%s: %d of %d centres jump" % (name, outliers, with_centre)

@@ -16,9 +16,18 @@ preprocessor:
   threshold_lower: 190
   mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
   mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+  # A dash 12 m ahead is a short stub in a dash camera's shallow view (length/width ~3): 5 drops it.
+  adaptive_min_elongation: 3.0
 lane_detector:
-  eps_px: 30.0
-  min_line_length_px: 15
+  # Far dashes are 10-30 px long on 480-720 px high frames: fewer votes, shorter segments, smaller clusters.
+  hough_threshold: 10
+  min_line_length_px: 8
   max_line_gap_px: 20
+  percent_downsample: 20.0
+  eps_px: 30.0
+  min_cluster_points: 5
+  # The ego lane's lines are the innermost on each side: a barrier's foot or a concrete patch further out
+  # reaches lower in the image than a dashed line between two dashes.
+  line_pair: innermost
   offset_top_frac: 0.046
   offset_bottom_frac: 0.29

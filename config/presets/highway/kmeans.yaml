@@ -16,10 +16,13 @@ preprocessor:
   threshold_lower: 190
   mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
   mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+  # A dash 12 m ahead is a short stub in a dash camera's shallow view (length/width ~3): 5 drops it.
+  adaptive_min_elongation: 3.0
 lane_detector:
-  search_row_frac: 0.6
-  # Highway dashes are 3 m long with 9 m gaps: a tall band (40% of the ROI) still meets a dash on most frames.
-  band_half_frac: 0.2
+  # Highway dashes are 3 m long with 9 m gaps: a tall band (60% of the ROI) still meets a dash on most frames,
+  # and each line's x is its fitted line's at the search row (its mean x would move with the dashes).
+  band_half_frac: 0.3
+  row_fit: true
   column_min_frac: 0.0
   min_run_px: 4
   lane_width_frac: 0.38

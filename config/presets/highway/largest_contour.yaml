@@ -16,6 +16,8 @@ preprocessor:
   threshold_lower: 190
   mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
   mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+  # A dash 12 m ahead is a short stub in a dash camera's shallow view (length/width ~3): 5 drops it.
+  adaptive_min_elongation: 3.0
 lane_detector:
   # Half the lane width at the ROI's top and bottom rows (the measured geometry above).
   offset_top_frac: 0.046

@@ -16,6 +16,8 @@ preprocessor:
   threshold_lower: 190
   mask_enable: true       # the road trapezoid only: drops the barriers, verges and neighbouring lanes
   mask_polygon: "0.0,1.0;0.42,0.0;0.58,0.0;1.0,1.0"
+  # A dash 12 m ahead is a short stub in a dash camera's shallow view (length/width ~3): 5 drops it.
+  adaptive_min_elongation: 3.0
 lane_detector:
   # The lane trapezoid widened to 1.5 lane widths, from 10% of the ROI down (the top rows are too far away).
   src_top_y_frac: 0.1
