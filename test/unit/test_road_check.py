@@ -64,7 +64,7 @@ def footage(tmp_path_factory):
 
 def test_road_check_reports_each_video_and_the_stills(footage, capsys) -> None:
     video, stills, root = footage
-    grid = str(root / "grid.png")
+    grid = str(root / "new_folder" / "grid.png")  # the folder is created
     rc = main(["road-check", video, stills, "--algorithm", "dbscan", "--algorithm", "kmeans", "--json",
                "--grid", grid, "--grid-every", "10", "--grid-columns", "3"])
     assert rc == 0

@@ -145,6 +145,8 @@ def run_road_check(args: argparse.Namespace) -> int:
     if code:
         return code
     if args.grid:
+        folder = os.path.dirname(os.path.abspath(args.grid))
+        os.makedirs(folder, exist_ok=True)
         if not cv2.imwrite(args.grid, mosaic(tiles, args.grid_columns)):
             raise ValueError("could not write the grid image %s" % args.grid)
     if args.json:
