@@ -128,7 +128,7 @@ class PreprocessConfig(ConfigBase):
     adaptive_bands: int = cfg_field(6, 1, 32)
     adaptive_yellow_gain: float = cfg_field(1.0, 0.0, 4.0)
     adaptive_yellow_offset: int = cfg_field(40, 0, 255)
-    adaptive_ridge_ratio: float = cfg_field(0.7, 0.0, 1.0)
+    adaptive_ridge_ratio: float = cfg_field(0.6, 0.0, 1.0)
     adaptive_min_elongation: float = cfg_field(5.0, 0.0, 50.0)
     adaptive_strong_factor: float = cfg_field(2.5, 0.0, 20.0)
     mask_enable: bool = cfg_field(False)
