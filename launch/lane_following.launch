@@ -15,6 +15,10 @@
   <arg name="camera_source" default="/dev/video0"/>
   <arg name="preset" default="$(find lane_following)/config/presets/course/$(arg lane_detector).yaml"/>
   <arg name="real_time_factor" default="1.0"/>
+  <arg name="dashboard" default="false"/>             <!-- the browser dashboard on http://127.0.0.1:8080 -->
+  <arg name="dashboard_host" default="127.0.0.1"/>    <!-- another address needs dashboard_token -->
+  <arg name="dashboard_port" default="8080"/>
+  <arg name="dashboard_token" default=""/>
 
   <!-- The cfg defaults, overridden by one preset (sections named after the nodes; src/lane_following/presets.py).
        A node refuses to start on an unknown key or an out-of-range value in its section. -->
@@ -49,5 +53,12 @@
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/disable" to="$(arg vehicle_namespace)/disable"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/dbw_enabled" to="$(arg vehicle_namespace)/dbw_enabled"/>
     <remap if="$(eval vehicle == 'dbw')" from="vehicle/steering_report" to="$(arg vehicle_namespace)/steering_report"/>
+  </node>
+
+  <!-- Not required: the stack runs on if the dashboard cannot bind its port. -->
+  <node if="$(arg dashboard)" pkg="lane_following" type="dashboard" name="dashboard">
+    <param name="host" value="$(arg dashboard_host)"/>
+    <param name="port" value="$(arg dashboard_port)"/>
+    <param name="token" value="$(arg dashboard_token)"/>
   </node>
 </launch>

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Idempotent setup of lane_following on Debian 12 (as root):
 #   1. apt: ROS 1 from Debian's packages      2. .venv (system site packages) + pinned pip requirements
-#   3. catkin workspace .ws/ with this repository linked as .ws/src/lane_following, built with catkin_make.
+#   3. catkin workspace .ws/: .ws/src/lane_following links to the repository's entries; built with catkin_make.
 # A second run installs nothing that is already there. Each step is named; the first failure stops the run.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -16,7 +16,8 @@ APT_PACKAGES=(catkin ros-core-dev ros-message-generation ros-message-runtime pyt
   python3-roslaunch python3-rostest python3-rosbag python3-rostopic python3-rosnode python3-rosparam
   python3-rosservice rosbash python3-dynamic-reconfigure libdynamic-reconfigure-config-init-mutex-dev
   python3-std-msgs python3-sensor-msgs python3-geometry-msgs python3-nav-msgs python3-tf2-ros
-  ros-std-msgs ros-sensor-msgs ros-geometry-msgs ros-nav-msgs python3-venv python3-dev python3-yaml python3-genmsg)
+  ros-std-msgs ros-sensor-msgs ros-geometry-msgs ros-nav-msgs python3-venv python3-dev python3-yaml python3-genmsg
+  chromium chromium-driver)  # chromium: the dashboard's browser test (selenium drives /usr/bin/chromedriver)
 
 CURRENT_STEP="apt: ROS 1 Debian packages"
 missing=()
@@ -55,10 +56,24 @@ else
 fi
 
 CURRENT_STEP="catkin workspace: $WS"
+# The package in the workspace is a real directory whose entries link to the repository's top-level
+# entries, all but the workspace and the venv themselves (and .git, out/): a link to the whole repository
+# put .ws/devel inside the package's own directory, so rospack's `find -L` looped back into it and rosrun
+# found every script twice ("non-unique executable"). Entries are re-linked on every run (cheap), so a
+# top-level file or folder added later is in the package too; links whose entry is gone are removed.
+PKG="$WS/src/lane_following"
 mkdir -p "$WS/src"
-if [ ! -L "$WS/src/lane_following" ]; then
-  ln -sfn "$REPO" "$WS/src/lane_following"
-fi
+[ -L "$PKG" ] && rm -f "$PKG"  # the old layout: one link to the whole repository
+mkdir -p "$PKG"
+for entry in "$REPO"/* "$REPO"/.[!.]*; do
+  name="$(basename "$entry")"
+  case "$name" in .ws|.venv|.git|out|'.[!.]*'|'*') continue ;; esac
+  [ -e "$entry" ] || continue
+  [ "$(readlink "$PKG/$name" 2>/dev/null || true)" = "$entry" ] || ln -sfn "$entry" "$PKG/$name"
+done
+for link in "$PKG"/* "$PKG"/.[!.]*; do
+  [ -L "$link" ] && [ ! -e "$link" ] && rm -f "$link"
+done
 # Rebuild only when a build input changed (package files, msg, cfg, CMake, scripts list).
 build_hash="$( (cd "$REPO" && ls scripts test/rostest 2>/dev/null; cat package.xml CMakeLists.txt setup.py msg/*.msg cfg/*.cfg) | sha256sum | cut -d' ' -f1)"
 if [ "$(cat "$STAMP_DIR/build.sha256" 2>/dev/null || true)" != "$build_hash" ] || [ ! -f "$WS/devel/setup.bash" ]; then
