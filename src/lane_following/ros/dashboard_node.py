@@ -41,16 +41,16 @@ import tornado.httpserver
 import tornado.ioloop
 import tornado.netutil
 import tornado.web
-import tornado.websocket
 from dynamic_reconfigure.client import Client
 from geometry_msgs.msg import Twist
 from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, String
 
-from lane_following.dashboard import (TOKEN_HEADER, Access, FrameGate, Series, Widget, access_for, coerce,
+from lane_following.dashboard import (Access, FrameGate, Series, Widget, access_for, coerce,
                                       cpu_percent, preset_text, same_value, values_from_preset, violation,
                                       widgets_from_description)
+from lane_following.dashboard_web import make_app
 from lane_following.imgmsg import image_to_bgr
 from lane_following.msg import LaneCenter, SteeringCmd, UlcCmd, UlcReport
 from lane_following.params import ConfigError
@@ -106,7 +106,7 @@ class DashboardNode:
         self.lock = threading.Lock()  # guards servers, feeds, series, counters (ROS threads vs the IOLoop)
         self.servers: Dict[str, _Server] = {}
         self.feeds: Dict[str, _Feed] = {}
-        self.clients: Set["_Socket"] = set()
+        self.clients: Set[Any] = set()  # dashboard_web.Socket
         self.series = {name: Series() for name in SERIES}
         self.pushed_until = 0.0
         self.status: Dict[str, Any] = {}
@@ -185,7 +185,7 @@ class DashboardNode:
             feed.msg = msg
             feed.seq += 1
         self._count(topic)
-        self.loop.add_callback(self._pump, topic)
+        self.loop.add_callback(self.pump, topic)
 
     # -- discovery (executor threads) -----------------------------------------------------------------
 
@@ -351,7 +351,7 @@ class DashboardNode:
         self._broadcast({"type": "tick", "now": now, "points": points, "rates": rates, "dbw_enabled": dbw,
                          "cpu": self.cpu, "estop_sent": self.estop_sent})
 
-    def watch(self, client: "_Socket", topic: str, on: bool) -> None:
+    def watch(self, client: Any, topic: str, on: bool) -> None:
         if on:
             client.gates[topic] = FrameGate(self.fps)
             with self.lock:
@@ -360,15 +360,15 @@ class DashboardNode:
                         topic, Image, self._on_image, callback_args=topic, queue_size=1, buff_size=2 ** 24))
         else:
             client.gates.pop(topic, None)
-        self._release_unwatched()
+        self.release_unwatched()
 
-    def _release_unwatched(self) -> None:
+    def release_unwatched(self) -> None:
         watched = {t for c in self.clients for t in c.gates}
         with self.lock:
             for topic in [t for t in self.feeds if t not in watched]:
                 self.feeds.pop(topic).sub.unregister()
 
-    def _pump(self, topic: str) -> None:
+    def pump(self, topic: str) -> None:
         """Sends the newest frame of ``topic`` to each watcher whose gate is open (encoding it once)."""
         now = time.monotonic()
         with self.lock:
@@ -396,22 +396,12 @@ class DashboardNode:
             c.sent_seq[topic] = seq
             c.send_binary(struct.pack(">I", len(header)) + header + feed.jpeg)
         if waiting:
-            self.loop.call_later(max(0.0, min(waiting)), self._pump, topic)
+            self.loop.call_later(max(0.0, min(waiting)), self.pump, topic)
 
     # -- serving -----------------------------------------------------------------------------------------
 
     def app(self) -> tornado.web.Application:
-        static = resource("web", "dashboard")
-        return tornado.web.Application([
-            (r"/", _Index, {"node": self, "static": static}),
-            (r"/ws", _Socket, {"node": self}),
-            (r"/api/servers", _Servers, {"node": self}),
-            (r"/api/set", _Set, {"node": self}),
-            (r"/api/arm", _Arm, {"node": self}),
-            (r"/api/estop", _Estop, {"node": self}),
-            (r"/api/preset", _Preset, {"node": self}),
-            (r"/static/(.*)", tornado.web.StaticFileHandler, {"path": static}),
-        ])
+        return make_app(self, resource("web", "dashboard"))
 
     def run(self) -> None:
         server = tornado.httpserver.HTTPServer(self.app())
@@ -433,152 +423,6 @@ class DashboardNode:
         rospy.on_shutdown(lambda: self.loop.add_callback(self.loop.stop))
         self.loop.start()
         self.executor.shutdown(wait=False)
-
-
-class _Handler(tornado.web.RequestHandler):
-    def initialize(self, node: DashboardNode, **_: Any) -> None:
-        self.node = node
-
-    def check_token(self) -> bool:
-        from lane_following.dashboard import token_ok
-
-        if token_ok(self.node.access, self.request.headers.get(TOKEN_HEADER)):
-            return True
-        self.set_status(403)
-        self.finish({"ok": False, "reason": "missing or wrong token (header %s)" % TOKEN_HEADER})
-        return False
-
-    def body(self) -> Dict[str, Any]:
-        try:
-            data = json.loads(self.request.body or b"{}")
-        except ValueError:
-            data = None
-        if not isinstance(data, dict):
-            raise tornado.web.HTTPError(400, "expected a JSON object")
-        return data
-
-    async def run(self, fn: Any, *args: Any) -> Any:
-        return await self.node.loop.run_in_executor(self.node.executor, fn, *args)
-
-
-class _Index(_Handler):
-    def initialize(self, node: DashboardNode, static: str = "") -> None:  # noqa: D401
-        self.node = node
-        self.static = static
-
-    def get(self) -> None:
-        with open(os.path.join(self.static, "index.html"), "r") as fh:
-            page = fh.read()
-        config = {"token": self.node.access.token if self.node.access.embed_token else None,
-                  "controller": self.node.controller, "fps": self.node.fps, "tokenHeader": TOKEN_HEADER}
-        self.set_header("Cache-Control", "no-store")
-        self.write(page.replace("/*CONFIG*/null", json.dumps(config)))
-
-
-class _Servers(_Handler):
-    def get(self) -> None:
-        self.finish({"servers": self.node.describe(), "images": self.node.image_topics})
-
-
-class _Set(_Handler):
-    async def post(self) -> None:
-        if not self.check_token():
-            return
-        data = self.body()
-        self.finish(await self.run(self.node.set_value, str(data.get("node")), str(data.get("name")),
-                                   data.get("value")))
-
-
-class _Arm(_Handler):
-    async def post(self) -> None:
-        if not self.check_token():
-            return
-        on = bool(self.body().get("on"))
-        self.finish(await self.run(self.node.set_value, self.node.controller, "drive_on", on))
-
-
-class _Estop(_Handler):
-    def post(self) -> None:  # on the IOLoop itself: never queued behind a slow reconfigure call
-        if not self.check_token():
-            return
-        on = bool(self.body().get("on", True))
-        self.node.estop(on)
-        self.finish({"ok": True, "estop": on})
-
-
-class _Preset(_Handler):
-    async def get(self) -> None:
-        node = self.get_argument("node")
-        try:
-            text = await self.run(self.node.preset, node)
-        except (ConfigError, KeyError) as exc:
-            self.set_status(400)
-            self.finish({"ok": False, "reason": str(exc)})
-            return
-        self.set_header("Content-Type", "text/yaml; charset=utf-8")
-        self.set_header("Content-Disposition", 'attachment; filename="%s.yaml"' % node.strip("/").replace("/", "_"))
-        self.finish(text)
-
-    async def post(self) -> None:
-        if not self.check_token():
-            return
-        node = self.get_argument("node")
-        try:
-            result = await self.run(self.node.load_preset, node, self.request.body.decode("utf-8"))
-        except (ConfigError, KeyError) as exc:
-            result = {"ok": False, "reason": str(exc)}
-        self.finish(result)
-
-
-class _Socket(tornado.websocket.WebSocketHandler):
-    """One browser: status, plot points and parameter updates pushed; frames of the views it watches."""
-
-    def initialize(self, node: DashboardNode) -> None:
-        self.node = node
-        self.gates: Dict[str, FrameGate] = {}
-        self.sent_seq: Dict[str, int] = {}
-
-    def open(self) -> None:
-        self.node.clients.add(self)
-        self.send_text(json.dumps({"type": "servers", "servers": self.node.describe(),
-                                   "images": self.node.image_topics}))
-        with self.node.lock:
-            status = dict(self.node.status)
-        self.send_text(json.dumps({"type": "status", "status": status}))
-        with self.node.lock:  # the plots' last 30 s, so a new page has its history at once
-            points = {name: list(s.points) for name, s in self.node.series.items()}
-        self.send_text(json.dumps({"type": "history", "now": time.monotonic(), "points": points}))
-
-    def on_message(self, message: Any) -> None:
-        try:
-            data = json.loads(message)
-        except ValueError:
-            return
-        kind, topic = data.get("type"), str(data.get("topic", ""))
-        if kind == "watch":
-            self.node.watch(self, topic, bool(data.get("on", True)))
-            self.sent_seq.pop(topic, None)
-            self.node._pump(topic)
-        elif kind == "ack" and topic in self.gates:
-            self.gates[topic].acked()
-            self.node._pump(topic)
-
-    def on_close(self) -> None:
-        self.node.clients.discard(self)
-        self.gates.clear()
-        self.node._release_unwatched()
-
-    def send_text(self, text: str) -> None:
-        try:
-            self.write_message(text)
-        except tornado.websocket.WebSocketClosedError:
-            self.node.clients.discard(self)
-
-    def send_binary(self, data: bytes) -> None:
-        try:
-            self.write_message(data, binary=True)
-        except tornado.websocket.WebSocketClosedError:
-            self.node.clients.discard(self)
 
 
 def main() -> None:
