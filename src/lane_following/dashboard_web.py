@@ -5,7 +5,7 @@ in the unit tests) with these members:
 
     access (:class:`lane_following.dashboard.Access`), controller (str), fps (float), loop (the IOLoop),
     executor (for blocking calls), lock, status (dict), series ({name: Series}), clients (set of sockets),
-    image_topics (list); describe() -> list, set_value(node, name, value) -> dict, estop(on),
+    image_topics (list); discover_soon(force), describe() -> list, set_value(node, name, value) -> dict, estop(on),
     preset(node) -> str, load_preset(node, text) -> dict, watch(socket, topic, on), pump(topic),
     release_unwatched().
 
@@ -145,6 +145,7 @@ class Socket(tornado.websocket.WebSocketHandler):
 
     def open(self) -> None:
         self.node.clients.add(self)
+        self.node.discover_soon(force=True)
         self.send_text(json.dumps({"type": "servers", "servers": self.node.describe(),
                                    "images": self.node.image_topics}))
         with self.node.lock:

@@ -199,6 +199,9 @@ class FakeBackend:
     def describe(self):
         return []
 
+    def discover_soon(self, force=False):
+        pass
+
     def set_value(self, node, name, value):
         self.calls.append(("set", node, name, value))
         return {"ok": True, "accepted": value}

@@ -233,6 +233,12 @@ class DashboardNode:
                                                      "images": self.image_topics})
         self._measure_cpu(master, nodes)
 
+    def discover_soon(self, force: bool = False) -> None:
+        """Looks for servers and node pids now, in the executor; only while a browser is connected (or when
+        nothing was found yet, or ``force``): with nobody watching the dashboard costs next to nothing."""
+        if force or self.clients or not self.servers:
+            self.loop.run_in_executor(self.executor, self._discover)
+
     def _measure_cpu(self, master: rosgraph.Master, nodes: List[str]) -> None:
         now = time.monotonic()
         hz = os.sysconf("SC_CLK_TCK")
@@ -417,8 +423,7 @@ class DashboardNode:
         rospy.loginfo("%s: serving %s%s", rospy.get_name(), url,
                       "" if self.access.embed_token else "?token=<your token>")
         tornado.ioloop.PeriodicCallback(self._push, PUSH_PERIOD * 1000.0).start()
-        tornado.ioloop.PeriodicCallback(
-            lambda: self.loop.run_in_executor(self.executor, self._discover), DISCOVERY_PERIOD * 1000.0).start()
+        tornado.ioloop.PeriodicCallback(self.discover_soon, DISCOVERY_PERIOD * 1000.0).start()
         self.loop.run_in_executor(self.executor, self._discover)
         rospy.on_shutdown(lambda: self.loop.add_callback(self.loop.stop))
         self.loop.start()
