@@ -19,6 +19,8 @@
   <arg name="dashboard_host" default="127.0.0.1"/>    <!-- another address needs dashboard_token -->
   <arg name="dashboard_port" default="8080"/>
   <arg name="dashboard_token" default=""/>
+  <arg name="foxglove" default="false"/>              <!-- a Foxglove WebSocket server on ws://127.0.0.1:8765 -->
+  <arg name="foxglove_port" default="8765"/>
 
   <!-- The cfg defaults, overridden by one preset (sections named after the nodes; src/lane_following/presets.py).
        A node refuses to start on an unknown key or an out-of-range value in its section. -->
@@ -60,5 +62,8 @@
     <param name="host" value="$(arg dashboard_host)"/>
     <param name="port" value="$(arg dashboard_port)"/>
     <param name="token" value="$(arg dashboard_token)"/>
+  </node>
+  <node if="$(arg foxglove)" pkg="lane_following" type="foxglove_bridge" name="foxglove_bridge">
+    <param name="port" value="$(arg foxglove_port)"/>
   </node>
 </launch>

@@ -89,6 +89,21 @@ def token_ok(access: Access, given: Optional[str]) -> bool:
     return hmac.compare_digest(access.token.encode("utf-8"), str(given).encode("utf-8"))
 
 
+# -- discovery -----------------------------------------------------------------------------------------
+
+def reconfigure_servers(published_topics: Iterable[str], services: Iterable[str]) -> List[str]:
+    """The dynamic_reconfigure servers of a graph: nodes with a ``set_parameters`` service and a
+    ``parameter_descriptions`` topic (what rqt_reconfigure looks for), sorted."""
+    topics = set(published_topics)
+    out = []
+    for srv in services:
+        if srv.endswith("/set_parameters"):
+            node = srv[: -len("/set_parameters")]
+            if node + "/parameter_descriptions" in topics:
+                out.append(node)
+    return sorted(set(out))
+
+
 # -- widgets --------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)

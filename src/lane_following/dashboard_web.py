@@ -82,6 +82,7 @@ class _Index(_Handler):
 
 class _Servers(_Handler):
     def get(self) -> None:
+        self.node.discover_soon(force=True)
         self.finish({"servers": self.node.describe(), "images": self.node.image_topics})
 
 

@@ -15,7 +15,8 @@ import tornado.testing  # noqa: E402
 
 from conftest import REPO  # noqa: E402
 from lane_following.dashboard import (TOKEN_HEADER, FrameGate, Series, access_for, coerce, is_loopback,  # noqa: E402
-                                      preset_text, token_ok, values_from_preset, violation,
+                                      preset_text, reconfigure_servers, token_ok, values_from_preset,
+                                      violation,
                                       widgets_from_description)
 from lane_following.dashboard_web import make_app  # noqa: E402
 from lane_following.params import ConfigError, load_cfg_spec  # noqa: E402
@@ -265,3 +266,9 @@ class RemoteTokenTest(tornado.testing.AsyncHTTPTestCase):
         assert "s3cret-token-0123456789" not in page and '"token": null' in page
         r = self.fetch("/api/estop", method="POST", body="{}", headers={TOKEN_HEADER: "s3cret-token-0123456789"})
         assert r.code == 200 and self.backend.calls == [("estop", True)]
+
+
+def test_reconfigure_servers_found_like_rqt_reconfigure() -> None:
+    topics = ["/a/parameter_descriptions", "/b/parameter_descriptions", "/rosout"]
+    services = ["/a/set_parameters", "/a/get_loggers", "/c/set_parameters", "/b/set_parameters"]
+    assert reconfigure_servers(topics, services) == ["/a", "/b"]  # /c has no description topic

@@ -204,7 +204,9 @@
     const st = state.status;
     if (!st || st.armed === undefined) return;
     chip("st-armed", st.armed ? "ARMED" : "disarmed", st.armed ? "good" : "warn");
-    chip("st-reason", st.reason || "-", st.reason === "DRIVING" ? "good" : "bad");
+    chip("st-reason", st.reason === "OK" ? "driving" : (st.reason || "-").toLowerCase(),
+         st.reason === "OK" ? "good" : (st.reason === "DRIVE_OFF" ? "warn" : "bad"));
+    chip("st-stale", st.reason === "STALE" ? "STALE input" : "input fresh", st.reason === "STALE" ? "bad" : "good");
     chip("st-estop", st.estop_latched ? "E-STOP latched" : "no e-stop", st.estop_latched ? "bad" : "good");
     $("st-detail").textContent = (st.detail || "") + (st.input_fault ? " [" + st.input_fault + "]" : "") +
       " enable " + st.enable_state + ", speed " + Number(st.speed_mps).toFixed(2) + " m/s" +
@@ -290,7 +292,8 @@
       const pad = 0.05 * (hi - lo); lo -= pad; hi += pad;
       ctx.fillStyle = "#333"; ctx.fillText(p.title, left, top - 3);
       ctx.strokeStyle = "#ccc"; ctx.strokeRect(left, top, W - left - right, h);
-      ctx.fillText(hi.toPrecision(3), 2, top + 9); ctx.fillText(lo.toPrecision(3), 2, top + h);
+      const fmt = (v) => (Math.abs(v) >= 100 ? v.toFixed(0) : Math.abs(v) >= 1 ? v.toFixed(2) : v.toFixed(3));
+      ctx.fillText(fmt(hi), 2, top + 9); ctx.fillText(fmt(lo), 2, top + h);
       if (lo < 0 && hi > 0) { const y0 = top + h * hi / (hi - lo); ctx.strokeStyle = "#eee"; ctx.beginPath(); ctx.moveTo(left, y0); ctx.lineTo(W - right, y0); ctx.stroke(); }
       p.keys.forEach((k, j) => {
         const pts = state.series[k] || [];

@@ -47,8 +47,8 @@ from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool, String
 
-from lane_following.dashboard import (Access, FrameGate, Series, Widget, access_for, coerce,
-                                      cpu_percent, preset_text, same_value, values_from_preset, violation,
+from lane_following.dashboard import (Access, FrameGate, Series, Widget, access_for, coerce, cpu_percent,
+                                      preset_text, reconfigure_servers, same_value, values_from_preset, violation,
                                       widgets_from_description)
 from lane_following.dashboard_web import make_app
 from lane_following.imgmsg import image_to_bgr
@@ -57,6 +57,7 @@ from lane_following.params import ConfigError
 from lane_following.resources import resource
 
 DISCOVERY_PERIOD = 2.0  # s: between two looks for reconfigure servers and node pids
+IDLE_DISCOVERY_PERIODS = 5  # with no browser connected: one look in this many periods
 PUSH_PERIOD = 0.1  # s: status and plot points to the browsers
 REJECTION_WAIT = 0.5  # s: how long a refused change waits for the node's /rosout line with the reason
 JPEG_QUALITY = 80
@@ -117,6 +118,8 @@ class DashboardNode:
         self._pids: Dict[str, int] = {}
         self.rejections: Deque[Tuple[float, str, str]] = collections.deque(maxlen=50)
         self.image_topics: List[str] = []
+        self._discoveries = 0
+        self._discover_lock = threading.Lock()
         self.estop_pub = rospy.Publisher(self.controller + "/estop", Bool, queue_size=1, latch=True)
         self.estop_sent: Optional[bool] = None
         rospy.Subscriber(self.controller + "/status", String, self._on_status, queue_size=5)
@@ -190,6 +193,14 @@ class DashboardNode:
     # -- discovery (executor threads) -----------------------------------------------------------------
 
     def _discover(self) -> None:
+        if not self._discover_lock.acquire(blocking=False):
+            return  # one look at a time (a forced one may meet the periodic one)
+        try:
+            self._discover_once()
+        finally:
+            self._discover_lock.release()
+
+    def _discover_once(self) -> None:
         master = rosgraph.Master(rospy.get_name())
         try:
             pubs, _subs, srvs = master.getSystemState()
@@ -198,9 +209,7 @@ class DashboardNode:
             return
         published = {t for t, _ in pubs}
         nodes = sorted({n for _, ns in pubs for n in ns})
-        found = sorted(s[: -len("/set_parameters")] for s, _ in srvs
-                       if s.endswith("/set_parameters") and s[: -len("/set_parameters")] + "/parameter_descriptions"
-                       in published)
+        found = reconfigure_servers(published, (name for name, _ in srvs))
         changed = False
         for node in found:
             if node in self.servers or node == rospy.get_name():
@@ -231,12 +240,14 @@ class DashboardNode:
         if changed:
             self.loop.add_callback(self._broadcast, {"type": "servers", "servers": self.describe(),
                                                      "images": self.image_topics})
-        self._measure_cpu(master, nodes)
+        if self.clients:
+            self._measure_cpu(master, nodes)
 
     def discover_soon(self, force: bool = False) -> None:
-        """Looks for servers and node pids now, in the executor; only while a browser is connected (or when
-        nothing was found yet, or ``force``): with nobody watching the dashboard costs next to nothing."""
-        if force or self.clients or not self.servers:
+        """Looks for servers (and, while a browser is connected, node pids) in the executor: every
+        DISCOVERY_PERIOD while a browser is connected, every IDLE_DISCOVERY_PERIODS-th time otherwise."""
+        self._discoveries += 1
+        if force or self.clients or self._discoveries % IDLE_DISCOVERY_PERIODS == 1:
             self.loop.run_in_executor(self.executor, self._discover)
 
     def _measure_cpu(self, master: rosgraph.Master, nodes: List[str]) -> None:
@@ -424,7 +435,7 @@ class DashboardNode:
                       "" if self.access.embed_token else "?token=<your token>")
         tornado.ioloop.PeriodicCallback(self._push, PUSH_PERIOD * 1000.0).start()
         tornado.ioloop.PeriodicCallback(self.discover_soon, DISCOVERY_PERIOD * 1000.0).start()
-        self.loop.run_in_executor(self.executor, self._discover)
+        self.discover_soon(force=True)
         rospy.on_shutdown(lambda: self.loop.add_callback(self.loop.stop))
         self.loop.start()
         self.executor.shutdown(wait=False)
