@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""rostest: the Foxglove bridge speaks the Foxglove WebSocket protocol (foxglove.websocket.v1).
+"""rostest: the Foxglove bridge speaks the Foxglove WebSocket protocol (subprotocol foxglove.sdk.v1).
 
 A plain WebSocket client (websocket-client) connects with the protocol's subprotocol, reads serverInfo
 (the Parameters capability) and the advertised channels, subscribes to /image_raw and /lane/center, and
@@ -33,7 +33,7 @@ class FoxgloveBridgeTest(unittest.TestCase):
             port = rospy.get_param("/foxglove_bridge/port_bound", None)
             time.sleep(0.2)
         assert port, "no ~port_bound from the bridge"
-        cls.ws = websocket.create_connection("ws://127.0.0.1:%d" % port, subprotocols=["foxglove.websocket.v1"],
+        cls.ws = websocket.create_connection("ws://127.0.0.1:%d" % port, subprotocols=["foxglove.sdk.v1"],
                                              timeout=TIMEOUT)
         cls.pending = []
 
@@ -87,6 +87,15 @@ class FoxgloveBridgeTest(unittest.TestCase):
 
         client = Client("/vehicle_controller", timeout=30)
         name = "/vehicle_controller/sensitivity"
+        deadline = time.monotonic() + TIMEOUT
+        while True:  # until the bridge has found the controller's reconfigure server
+            self.ws.send(json.dumps({"op": "getParameters", "id": "get", "parameterNames": [name]}))
+            reply = self.recv_until(lambda m: isinstance(m, dict) and m.get("op") == "parameterValues"
+                                    and m.get("id") == "get", "the getParameters reply")
+            if any(p["name"] == name for p in reply["parameters"]):
+                break
+            self.assertLess(time.monotonic(), deadline, "the bridge never listed %s" % name)
+            time.sleep(0.5)
         for value, expect in ((0.9, 0.9), (0.01, 0.9)):  # 0.01 is below the minimum 0.05: refused
             self.ws.send(json.dumps({"op": "setParameters", "id": "set-%s" % value,
                                      "parameters": [{"name": name, "value": value}]}))

@@ -158,9 +158,11 @@ class FoxgloveNode:
             if tree is None:
                 client.close()
                 continue
+            values = client.get_configuration(timeout=5.0) or {}
             with self.lock:
                 self.clients[node] = client
                 self.widgets[node] = {w.name: w for w in widgets_from_description(tree).all_widgets()}
+                self.values.setdefault(node, {k: v for k, v in values.items() if k != "groups"})
 
     def _on_values(self, node: str, config: Dict[str, Any]) -> None:
         values = {k: v for k, v in config.items() if k != "groups"}
