@@ -100,6 +100,21 @@ class DashboardBrowserTest(unittest.TestCase):
         with cls.lock:
             cls.status = json.loads(msg.data)
 
+    def record(self, key, value):
+        """Appends a measured figure to out/dashboard_test/measurements.json (with the load average)."""
+        import json
+
+        path = os.path.join(SHOTS, "measurements.json")
+        try:
+            with open(path) as fh:
+                data = json.load(fh)
+        except (OSError, ValueError):
+            data = []
+        data.append({"what": key, "value": round(value, 1), "loadavg_1min": os.getloadavg()[0],
+                     "time": time.strftime("%Y-%m-%d %H:%M:%S")})
+        with open(path, "w") as fh:
+            json.dump(data, fh, indent=1)
+
     def js(self, script, *args):
         return self.driver.execute_script(script, *args)
 
@@ -159,6 +174,7 @@ class DashboardBrowserTest(unittest.TestCase):
         self.assertEqual(on_page, after)
         lat = self.js("return window.dashboardState.latencies.slice(-1)[0].ms")
         rospy.loginfo("slider -> accepted value shown: %.0f ms (last of the key presses)", lat)
+        self.record("slider_last_ms", lat)
         self.shot("2_slider")
 
     def test_3_invalid_value_shows_rejection(self):
@@ -200,6 +216,7 @@ class DashboardBrowserTest(unittest.TestCase):
                                         None), timeout=10, what="a zero speed command after the e-stop")
         latency = first_zero - pressed_s
         rospy.loginfo("e-stop key -> first zero speed command: %.0f ms", 1000 * latency)
+        self.record("estop_ms", 1000 * latency)
         self.assertLessEqual(latency, ESTOP_BOUND_S)
         _wait(lambda: self.status.get("estop_latched") is True, what="the controller reporting the e-stop")
         _wait(lambda: "E-STOP latched" in self.driver.find_element("id", "st-estop").text,
