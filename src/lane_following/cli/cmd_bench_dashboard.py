@@ -122,12 +122,9 @@ def run(args: Any) -> int:
     results: Dict[str, Any] = {}
     driver = None
     try:
-        os.environ["ROS_MASTER_URI"] = env["ROS_MASTER_URI"]
-        import rosgraph
-
-        m = rosgraph.Master("/bench_dashboard")
-        pid = _wait(lambda: ServerProxy(m.lookupNode("/dashboard")).getPid("/bench_dashboard")[2], args.timeout,
-                    "the dashboard node")
+        master_api = ServerProxy(env["ROS_MASTER_URI"])  # the master's XML-RPC API (the CLI imports no ROS)
+        pid = _wait(lambda: ServerProxy(master_api.lookupNode("/bench_dashboard", "/dashboard")[2]).getPid(
+            "/bench_dashboard")[2], args.timeout, "the dashboard node")
         url = "http://127.0.0.1:%d/" % web
         _wait(lambda: len(json.loads(subprocess.run(["curl", "-s", url + "api/servers"], capture_output=True,
                                                       text=True).stdout)["servers"]) >= 4, args.timeout, "4 servers")

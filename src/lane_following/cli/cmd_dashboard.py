@@ -30,21 +30,36 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+def _master_online(uri: str) -> bool:
+    """Whether a ROS master answers at ``uri`` (its XML-RPC API directly: the CLI imports no ROS module)."""
+    import socket
+    from xmlrpc.client import ServerProxy
+
+    old = socket.getdefaulttimeout()
+    socket.setdefaulttimeout(3.0)
+    try:
+        code, _, _ = ServerProxy(uri).getPid("/lanefollow_dashboard")
+        return code == 1
+    except (OSError, ValueError):
+        return False
+    finally:
+        socket.setdefaulttimeout(old)
+
+
 def run(args: Any) -> int:
     try:
         access_for(args.host, args.token or None)
     except ConfigError as exc:
         print("lanefollow dashboard: %s" % exc, file=sys.stderr)
         return 2
-    import rosgraph
-
-    if not rosgraph.is_master_online():
+    if not _master_online(os.environ.get("ROS_MASTER_URI", "http://localhost:11311")):
         print("lanefollow dashboard: no ROS master at %s; start the stack first (roslaunch lane_following "
               "lane_following.launch)" % os.environ.get("ROS_MASTER_URI", "(ROS_MASTER_URI unset)"), file=sys.stderr)
         return 1
     script = resource("scripts", "dashboard")
-    argv = [sys.executable, script, "_host:=%s" % args.host, "_port:=%d" % args.port, "_fps:=%r" % args.fps,
-            "_controller:=%s" % args.controller]
+    # Its own node name: a second "/dashboard" would shut down the one a launch file started.
+    argv = [sys.executable, script, "__name:=dashboard_%d" % os.getpid(), "_host:=%s" % args.host,
+            "_port:=%d" % args.port, "_fps:=%r" % args.fps, "_controller:=%s" % args.controller]
     if args.token:
         argv.append("_token:=%s" % args.token)
     os.execv(sys.executable, argv)
