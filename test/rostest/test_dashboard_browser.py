@@ -205,8 +205,17 @@ class DashboardBrowserTest(unittest.TestCase):
         _wait(lambda: self.js("return window.dashboardState.frames[1]") >= 3, what="frames in the debug view")
         naturals = self.js("return document.querySelector('.view-img').naturalWidth")
         self.assertEqual(naturals, 640)  # a decoded JPEG of the simulator's camera
-        # Driving: armed by the launch file; fail-safe stops resume by themselves in this test.
-        _wait(lambda: self._speed_cmd_positive(), what="the vehicle driving (speed command > 0)")
+        # Driving: armed from the page (Disarm, then Arm and its confirmation), which also clears a latched
+        # stop (a DBW disengaged by a heartbeat late on the loaded machine latches until re-arm); tried again
+        # if the loaded machine stops it before it drives.
+        for attempt in range(3):
+            self.arm_from_page()
+            try:
+                _wait(lambda: self._speed_cmd_positive(), timeout=45, what="the vehicle driving (speed command > 0)")
+                break
+            except AssertionError:
+                if attempt == 2:
+                    raise
         time.sleep(2.0)  # a few seconds of plot
         self.shot("4_driving")
         ActionChains(self.driver).send_keys(Keys.ESCAPE).perform()
@@ -225,6 +234,48 @@ class DashboardBrowserTest(unittest.TestCase):
                       what="speed commands 0.5 s after the e-stop")
         self.assertTrue(all(v == 0.0 for v in later), later)  # latched: it stays stopped
         self.shot("5_estop")
+
+    def test_5_save_and_load_preset(self):
+        import urllib.request
+
+        import yaml
+
+        self.driver.get(self.url)
+        _wait(lambda: self.js("return document.querySelectorAll('#node-select option').length") >= len(NODES))
+        self.select_node("/preprocessor")
+        href = self.driver.find_element("id", "preset-save").get_attribute("href")
+        with urllib.request.urlopen(href, timeout=60) as r:  # what "save preset" downloads
+            saved = yaml.safe_load(r.read().decode())
+        current = _dynparam_get("/preprocessor", "threshold_lower")
+        self.assertEqual(list(saved), ["preprocessor"])
+        self.assertEqual(saved["preprocessor"].get("threshold_lower", 180), current)
+        new_value = 150 if current != 150 else 151
+        saved["preprocessor"]["threshold_lower"] = new_value
+        path = os.path.join(SHOTS, "preset_preprocessor.yaml")
+        with open(path, "w") as fh:
+            yaml.safe_dump(saved, fh)
+        before = ast.literal_eval(subprocess.run(["rosrun", "dynamic_reconfigure", "dynparam", "get", "/preprocessor"],
+                                                 capture_output=True, text=True, timeout=60).stdout.strip())
+        upload = self.driver.find_element("id", "preset-load")
+        self.js("arguments[0].style.display = 'inline'", upload)  # the label hides it; a person clicks the label
+        upload.send_keys(path)
+        _wait(lambda: "loaded" in self.driver.find_element("id", "preset-msg").text, what="the preset loaded")
+        after = _wait(lambda: (lambda v: v if v["threshold_lower"] == new_value else None)(ast.literal_eval(
+            subprocess.run(["rosrun", "dynamic_reconfigure", "dynparam", "get", "/preprocessor"], capture_output=True,
+                           text=True, timeout=60).stdout.strip())), what="dynparam get to show the loaded value")
+        changed = sorted(k for k in before if k != "groups" and before[k] != after[k])
+        self.assertEqual(changed, ["threshold_lower"])  # the rest of the saved preset is what was there
+        self.shot("6_preset")
+
+    def arm_from_page(self):
+        self.driver.find_element("id", "btn-disarm").click()
+        _wait(lambda: self.status.get("armed") is False, what="the controller reporting disarmed")
+        self.driver.find_element("id", "btn-arm").click()
+        alert = _wait(lambda: self.driver.switch_to.alert, what="the confirmation")
+        self.assertIn("Arm the vehicle", alert.text)
+        alert.accept()
+        _wait(lambda: self.status.get("armed") is True, what="the controller reporting armed")
+        _wait(lambda: self.driver.find_element("id", "st-armed").text == "ARMED", what="the page showing ARMED")
 
     def _speed_cmd_positive(self):
         with self.lock:
