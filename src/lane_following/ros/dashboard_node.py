@@ -362,7 +362,8 @@ class DashboardNode:
         now = time.monotonic()
         with self.lock:
             points = {name: s.since(self.pushed_until) for name, s in self.series.items()}
-            rates = {t: sum(1 for x in q if x > now - 2.0) / 2.0 for t, q in self.counts.items()}
+            rates = {t: n / 2.0 for t, n in ((t, sum(1 for x in q if x > now - 2.0)) for t, q in self.counts.items())
+                     if n}  # over the last 2 s; a topic gone quiet (or no longer watched) drops out
             dbw = self.dbw_enabled
         self.pushed_until = now
         self._broadcast({"type": "tick", "now": now, "points": points, "rates": rates, "dbw_enabled": dbw,
