@@ -30,7 +30,8 @@ def free_port() -> int:
 
 
 def _repo_root() -> str:
-    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    # realpath: the repository itself, not the catkin workspace's link to it (.ws/src/lane_following)
+    return os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.realpath(__file__)))))
 
 
 def ros_environment(base: Optional[Mapping[str, str]] = None) -> Dict[str, str]:

@@ -28,8 +28,9 @@ from lane_following.sim.geometry import Lane
 from lane_following.sim.sensors import GeoReference, GpsFix, GpsModel, GroundTruth, ImuModel, ImuSample, TruthState
 from lane_following.sim.vehicle import SteeringReport, UlcReport, Vehicle, VehicleError, VehicleState
 
-LANES = ("outer", "inner")
-BUILTIN_COURSES = ("lot_h_replica", "lot_h_real")
+LANES = ("outer", "inner")  # the lanes of Lot H; other courses name their own (sim.road: forward, reverse, lane)
+BUILTIN_COURSES = ("lot_h_replica", "lot_h_real", "oval", "s_bends", "figure_eight", "hairpin", "narrow", "wide",
+                   "edge_gaps", "open_road")  # the last eight: sim.road.FAMILIES
 QUEUE_MAX = 10000  # samples kept per sensor queue when nobody drains it (bounded memory)
 _EPS_T = 1e-9  # s: tolerance when comparing simulation times with sample instants
 _NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -93,8 +94,9 @@ class SimulatorConfig(ConfigBase):
             raise ConfigError("accel_limit (%g) exceeds max_accel (%g)" % (self.accel_limit, self.max_accel))
         if self.decel_limit > self.max_decel:
             raise ConfigError("decel_limit (%g) exceeds max_decel (%g)" % (self.decel_limit, self.max_decel))
-        if self.lane not in LANES:
-            raise ConfigError("lane must be one of %s, got %r" % (LANES, self.lane))
+        if not _NAME.match(self.lane):
+            raise ConfigError("lane must be a lane name (lower case: %s on Lot H; the course's own elsewhere), got %r"
+                              % ("/".join(LANES), self.lane))
         if not self.course.strip():
             raise ConfigError("course must name a built-in course or a YAML path")
         for name in self.condition_names:
@@ -109,7 +111,8 @@ class SimulatorConfig(ConfigBase):
 
 
 def make_course(spec: str, seed: int = 0) -> Any:
-    """The course named by the cfg's ``course``: a built-in name or a YAML path (``sim.course``).
+    """The course named by the cfg's ``course``: a built-in name (:data:`BUILTIN_COURSES`: the Lot H replica, the
+    real Lot H photo, the procedural families of ``sim.road``) or a YAML path (``sim.course``).
 
     Raises:
         SimulatorError: an empty spec; ``sim.course``'s own errors for a bad file.
@@ -123,22 +126,27 @@ def make_course(spec: str, seed: int = 0) -> Any:
         return course_mod.lot_h_replica(seed=seed)
     if spec == "lot_h_real":
         return _lot_h_real(course_mod)
+    if spec in BUILTIN_COURSES:
+        from lane_following.sim import road
+
+        return road.family_course(spec, seed=seed)
     return course_mod.load_course(spec)
 
 
 def _lot_h_real(course_mod: Any) -> Any:
-    """The real Lot H drone photo (not shipped: ``$LANE_FOLLOWING_LOT_H_MAP`` or ``../shared/data/lot_h/lotH.yaml``
-    beside the package) with the centrelines we extracted from it (``config/courses/lot_h_real.yaml``)."""
+    """The real Lot H drone photo (not shipped: ``$LANE_FOLLOWING_LOT_H_MAP``, else ``lot_h/lotH.yaml`` in
+    :func:`lane_following.resources.shared_data_dir`: ``$LANE_FOLLOWING_DATA`` or ``../shared/data`` beside the
+    repository, resolved from the package's real path, not the workspace's link) with the centrelines we
+    extracted from it (``config/courses/lot_h_real.yaml``)."""
     import os
 
-    from lane_following.resources import package_root
+    from lane_following.resources import package_root, shared_data_dir
 
     root = package_root()
-    map_yaml = os.environ.get("LANE_FOLLOWING_LOT_H_MAP") or os.path.join(
-        os.path.dirname(root), "shared", "data", "lot_h", "lotH.yaml")
+    map_yaml = os.environ.get("LANE_FOLLOWING_LOT_H_MAP") or os.path.join(shared_data_dir(), "lot_h", "lotH.yaml")
     if not os.path.isfile(map_yaml):
         raise SimulatorError("course lot_h_real needs the Lot H photo's map yaml (not shipped); set "
-                             "LANE_FOLLOWING_LOT_H_MAP (looked at %s)" % map_yaml)
+                             "LANE_FOLLOWING_LOT_H_MAP or LANE_FOLLOWING_DATA (looked at %s)" % map_yaml)
     return course_mod.load_course(map_yaml, centerline=os.path.join(root, "config", "courses", "lot_h_real.yaml"))
 
 
