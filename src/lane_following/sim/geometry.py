@@ -114,6 +114,9 @@ def _catmull_rom(pts: np.ndarray, closed: bool, step: float) -> np.ndarray:
     return c if closed else np.vstack([c, pts[-1:]])
 
 
+DIRECTIONS = ("ccw", "cw", "none")  # 'none': a loop that crosses itself (a figure-eight) has no turning sense
+
+
 class Lane:
     """A lane's centreline, resampled uniformly, with projection and arc-length queries.
 
@@ -122,7 +125,8 @@ class Lane:
         centerline: ``(N, 2)`` float centreline points (m, world frame) in driving order.  On a closed lane
             a repeated first point at the end is dropped; consecutive duplicates are removed.
         direction: ``'ccw'`` or ``'cw'``, the turning sense of a closed lane (checked against the points'
-            signed area, so a lane given in the wrong order is caught); informational on an open lane.
+            signed area, so a lane given in the wrong order is caught); informational on an open lane;
+            ``'none'`` for a loop without one turning sense (a figure-eight that crosses itself: not checked).
         width_m: lane width (m) between the boundary lines' centres.
         closed: whether the lane is a loop (lap counting needs one).
         spacing_m: resampling step (m).
@@ -138,8 +142,8 @@ class Lane:
     def __init__(self, name: str, centerline: np.ndarray, direction: str, width_m: float = 3.0,
                  closed: bool = True, spacing_m: float = DEFAULT_SPACING,
                  smooth_m: float = DEFAULT_SMOOTH, interpolation: str = "catmull_rom") -> None:
-        if direction not in ("cw", "ccw"):
-            raise LaneError("lane %r: direction must be 'cw' or 'ccw', got %r" % (name, direction))
+        if direction not in DIRECTIONS:
+            raise LaneError("lane %r: direction must be 'cw', 'ccw' or 'none', got %r" % (name, direction))
         try:
             width = float(width_m)
         except (TypeError, ValueError):
@@ -160,7 +164,7 @@ class Lane:
         if len(pts) < (3 if closed else 2):
             raise LaneError("lane %r: needs at least %d distinct points, got %d"
                             % (name, 3 if closed else 2, len(pts)))
-        if closed:
+        if closed and direction != "none":
             area = polygon_area(pts)
             if abs(area) < 1e-9:
                 raise LaneError("lane %r: closed centreline encloses no area" % name)
