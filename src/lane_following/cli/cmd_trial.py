@@ -11,6 +11,7 @@ from typing import Any, Dict, List, Optional
 
 from lane_following.cli.argtypes import cfg_float, finite_float, int_range, positive_int, seed_int
 from lane_following.evaluation.trial import DEFAULT_SPEED, TrialSetup, run_trial, trial_summary_row
+from lane_following.sim.world import BUILTIN_COURSES
 
 ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
 # m/s: the controller's cfg range of speed, 0 excluded (a trial must move)
@@ -49,6 +50,11 @@ def register(sub: Any) -> None:
                    help="top-speed grid on the inner lane, m/s (default 1.5 2.0 ... 4.0)")
     s.add_argument("--conditions", nargs="*", default=None, help="conditions for adaptability (default: all)")
     s.add_argument("--condition-laps", type=positive_int, default=1)
+    s.add_argument("--courses", nargs="*", default=None, metavar="COURSE",
+                   help="the course axis of the adaptability table: courses whose every lane is driven "
+                        "--condition-laps laps (default: lot_h_replica lot_h_real, the latter skipped without its "
+                        "photo; 'families' = the procedural families %s; none: no course axis)"
+                        % " ".join(BUILTIN_COURSES[2:]))
     s.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     s.add_argument("--processes", type=int_range(1, 64), default=2, help="worker processes (default 2: both cores)")
@@ -68,10 +74,17 @@ def register(sub: Any) -> None:
 
 def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algorithm", "-a", required=True, choices=ALGORITHMS)
-    p.add_argument("--lane", default="outer", choices=["outer", "inner"])
-    p.add_argument("--laps", type=positive_int, default=5)
-    p.add_argument("--speed", type=SPEED, default=None, help="m/s (default: outer 2.0, inner 1.5)")
-    p.add_argument("--course", default="lot_h_replica", help="lot_h_replica, or a course YAML")
+    p.add_argument("--lane", default=None,
+                   help="a lane of the course (default: outer where there is one, else the course's first lane; "
+                        "Lot H and the loops: outer, inner; figure_eight, open_road: forward, reverse)")
+    p.add_argument("--laps", type=positive_int, default=5, help="laps (an open route is driven once to its end)")
+    p.add_argument("--distance", type=finite_float(1.0, 100000.0), default=None, metavar="M",
+                   help="a short trial: completed after M metres (before the laps)")
+    p.add_argument("--speed", type=SPEED, default=None,
+                   help="m/s (default: outer 2.0, inner 1.5, the lanes of other courses 1.5)")
+    p.add_argument("--course", default="lot_h_replica",
+                   help="lot_h_replica, lot_h_real (the photo from ../shared/data), a family (%s), or a course "
+                        "YAML (e.g. from 'lanefollow course from-waypoints')" % ", ".join(BUILTIN_COURSES[2:]))
     p.add_argument("--condition", default="", help="comma-separated condition names (e.g. tree_shadows,sun_glare)")
     p.add_argument("--attempts", type=ATTEMPTS, default=5)
     p.add_argument("--seed", type=seed_int, default=0)
@@ -135,14 +148,21 @@ def _table(rows: List[Dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def _run_one(args: Any, lane: str, laps: int, quiet: bool = False) -> Any:
+def _run_one(args: Any, lane: Optional[str], laps: int, quiet: bool = False) -> Any:
+    course = None
+    if lane is None:
+        from lane_following.evaluation.trial import default_lane
+        from lane_following.sim.world import make_course
+
+        course = make_course(args.course, seed=getattr(args, "seed", 0))
+        lane = default_lane(course)
     setup = TrialSetup(algorithm=args.algorithm, lane=lane, laps=laps, speed=getattr(args, "speed", None),
                        course=args.course, conditions=_conditions(getattr(args, "condition", "") or ""),
                        attempts=getattr(args, "attempts", 5), seed=getattr(args, "seed", 0),
-                       latency_ms=getattr(args, "latency_ms", None))
+                       latency_ms=getattr(args, "latency_ms", None), distance_m=getattr(args, "distance", None))
     bar = None if quiet else _Bar(100.0, "%s %s lane" % (args.algorithm, lane))
     try:
-        return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)),
+        return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)), course=course,
                          progress=None if bar is None else (lambda f: bar.update_to(100.0 * f)))
     finally:
         if bar is not None:
@@ -165,6 +185,8 @@ def _run_ros(args: Any) -> Any:
 
 def run_trial_cmd(args: Any) -> int:
     if args.ros:
+        if args.lane is None:
+            args.lane = "outer"
         result = _run_ros(args)
     else:
         result = _run_one(args, args.lane, args.laps, quiet=args.json)
@@ -184,7 +206,7 @@ def run_study_cmd(args: Any) -> int:
                      attempts=args.attempts, course=args.course, seed=args.seed,
                      top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
                      conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),
-                     condition_laps=args.condition_laps)
+                     condition_laps=args.condition_laps, courses=_courses(args.courses))
     if args.no_top_speed:
         plan = replace(plan, top_speeds={})
     elif args.outer_speeds or args.inner_speeds:
@@ -211,6 +233,19 @@ def run_study_cmd(args: Any) -> int:
         print(fh.read())
     print("study: %d trials in %.0f s -> %s" % (n_jobs, time.time() - t0, path))
     return 0
+
+
+def _courses(names: Optional[List[str]]) -> tuple:
+    from lane_following.evaluation.study import DEFAULT_COURSES
+
+    if names is None:
+        return tuple(DEFAULT_COURSES)
+    out: List[str] = []
+    for n in names:
+        for c in (BUILTIN_COURSES[2:] if n == "families" else () if n == "none" else (n,)):
+            if c not in out:
+                out.append(c)
+    return tuple(out)
 
 
 def run_demo_cmd(args: Any) -> int:

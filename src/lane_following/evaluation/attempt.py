@@ -110,7 +110,10 @@ class AttemptJudge:
     """Decides when an attempt ends, from a stream of :class:`TruthSample` s (paper section VIII rules).
 
     In priority order: a lane departure (any wheel over a boundary: ``departures > 0`` or ``out_of_lane``) ends
-    it as ``"departure"``; ``laps`` completed laps as ``"completed"``; once the vehicle has moved (speed >=
+    it as ``"departure"``; ``laps`` completed laps as ``"completed"`` (on an open route, given ``route_end_m``:
+    reaching the end of the road, arc length ``s >= route_end_m``; laps are not counted there; given
+    ``distance_m``: that distance driven, whichever comes first, for short checks); once the vehicle
+    has moved (speed >=
     ``moving_speed``), a speed below ``stop_speed`` for more than ``stop_time`` s as ``"stopped"``, and more than
     ``time_limit`` s since it first moved as ``"timeout"``.  A vehicle that never moves within
     ``startup_timeout`` s of the first sample ends as ``"stopped"``.
@@ -121,9 +124,16 @@ class AttemptJudge:
 
     def __init__(self, laps: int, time_limit: float, startup_timeout: float = STARTUP_TIMEOUT_S,
                  stop_speed: float = STOP_SPEED, stop_time: float = STOP_TIME,
-                 moving_speed: float = MOVING_SPEED) -> None:
+                 moving_speed: float = MOVING_SPEED, route_end_m: Optional[float] = None,
+                 distance_m: Optional[float] = None) -> None:
         if laps < 1:
             raise TrialError("laps must be >= 1, got %r" % laps)
+        if route_end_m is not None and not (math.isfinite(route_end_m) and route_end_m > 0):
+            raise TrialError("route_end_m must be a positive arc length (m), got %r" % (route_end_m,))
+        if distance_m is not None and not (math.isfinite(distance_m) and distance_m > 0):
+            raise TrialError("distance_m must be a positive distance (m), got %r" % (distance_m,))
+        self.route_end_m = None if route_end_m is None else float(route_end_m)
+        self.distance_m = None if distance_m is None else float(distance_m)
         for name, value in (("time_limit", time_limit), ("startup_timeout", startup_timeout),
                             ("stop_time", stop_time), ("moving_speed", moving_speed)):
             if not (math.isfinite(value) and value > 0):
@@ -157,7 +167,9 @@ class AttemptJudge:
         reason = None  # type: Optional[str]
         if s.departures > 0 or s.out_of_lane:
             reason = "departure"
-        elif s.laps >= self.laps:
+        elif (s.s >= self.route_end_m) if self.route_end_m is not None else (s.laps >= self.laps):
+            reason = "completed"
+        elif self.distance_m is not None and s.distance >= self.distance_m:
             reason = "completed"
         elif self.motion_t is None:
             if s.t - self.first_t > self.startup_timeout:
@@ -176,9 +188,13 @@ class AttemptJudge:
         return reason
 
     def progress(self) -> float:
-        """Fraction of the laps done (0..1), for a progress bar."""
+        """Fraction of the laps (or of the open route) done (0..1), for a progress bar."""
         if self.last is None:
             return 0.0
+        if self.distance_m is not None:
+            return min(1.0, max(0.0, self.last.distance / self.distance_m))
+        if self.route_end_m is not None:
+            return min(1.0, max(0.0, self.last.s / self.route_end_m))
         return min(1.0, (self.last.laps + self.last.lap_fraction) / self.laps)
 
 

@@ -4,7 +4,9 @@
 - Lap times, cross-track error, time per frame, comfort (IMU yaw rate, GPS-derived speed/acceleration).
 - Top speed: the highest speed of a grid at which each algorithm still completes the laps (paper: 3.5 m/s
   outer, 2.5 m/s inner for K-Means and DBSCAN).
-- Adaptability: success across the simulator's conditions (lighting, shadows, glare, puddles, faded paint...).
+- Adaptability: success across the simulator's conditions (lighting, shadows, glare, puddles, faded paint...),
+  and across courses (the course axis: every lane of each course in ``courses``, e.g. the real Lot H photo beside
+  the replica and the procedural families of ``sim.road``; open routes are driven to their end).
 - Fig. 11 (speed and acceleration over one lap) and Fig. 12 (yaw rate over one lap) as PNG.
 
 Trials are independent, so they run in a process pool (both cores of the target laptop-class machine).
@@ -25,6 +27,7 @@ PAPER_TABLE_I = {  # attempts needed (paper Table I)
     "deeplsd": {"inner": 5, "outer": 1}, "dbscan": {"inner": 1, "outer": 1}, "kmeans": {"inner": 2, "outer": 1},
     "lsrl": {"inner": 2, "outer": 5}, "largest_contour": {"inner": 2, "outer": 3}}
 PAPER_TOP_SPEED = {"outer": 3.5, "inner": 2.5}  # m/s, K-Means and DBSCAN (paper section IX)
+DEFAULT_COURSES = ("lot_h_replica", "lot_h_real")  # the course axis; lot_h_real is skipped without its photo
 DEFAULT_CONDITIONS = ("sunny", "cloudy", "tree_shadows", "sun_glare", "puddles", "faded_paint", "potholes",
                       "sensor_noise", "blur", "varying_light")
 
@@ -43,6 +46,7 @@ class StudyPlan:
     conditions: Tuple[str, ...] = DEFAULT_CONDITIONS
     condition_lane: str = "outer"
     condition_laps: int = 1
+    courses: Tuple[str, ...] = ()  # the course axis of the adaptability table (condition_laps laps per lane)
     latency_ms: Optional[float] = None
     presets: Dict[str, Dict[str, Any]] = field(default_factory=dict)
 
@@ -52,8 +56,20 @@ def _job(args: Tuple[str, TrialSetup, Dict[str, Any]]) -> Tuple[str, TrialSetup,
     return kind, setup, run_trial(setup, preset=preset)
 
 
+def course_lanes(name: str, seed: int = 0) -> Tuple[Tuple[str, ...], str]:
+    """The lanes of a course of the course axis, or ``((), reason)`` when it cannot be built here (the real Lot H
+    photo is not shipped)."""
+    from lane_following.sim.world import make_course
+
+    try:
+        return tuple(make_course(name, seed=seed).lanes), ""
+    except ValueError as exc:
+        return (), str(exc)
+
+
 def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
     jobs = []  # type: List[Tuple[str, TrialSetup, Dict[str, Any]]]
+    lanes_of = {c: course_lanes(c, plan.seed)[0] for c in plan.courses}
     for alg in plan.algorithms:
         preset = plan.presets.get(alg, {})
         base = TrialSetup(algorithm=alg, laps=plan.laps, attempts=plan.attempts, course=plan.course,
@@ -67,6 +83,10 @@ def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
         for cond in plan.conditions:
             jobs.append(("condition", replace(base, lane=plan.condition_lane, conditions=(cond,), attempts=1,
                                               laps=plan.condition_laps, record_signals=False), preset))
+        for course in plan.courses:
+            for lane in lanes_of[course]:
+                jobs.append(("course", replace(base, course=course, lane=lane, attempts=1, laps=plan.condition_laps,
+                                               record_signals=False), preset))
     return jobs
 
 
@@ -122,12 +142,18 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
     table = {}  # type: Dict[str, Dict[str, Any]]
     top = {}  # type: Dict[str, Dict[str, Any]]
     cond = {}  # type: Dict[str, Dict[str, bool]]
+    courses = {}  # type: Dict[str, Dict[str, Dict[str, Any]]]
     for kind, setup, res in results:
         alg = setup.algorithm
         if kind == "table":
             table.setdefault(alg, {})[setup.lane] = res.to_dict()
         elif kind == "top_speed":
             top.setdefault(alg, {}).setdefault(setup.lane, {})[setup.lane_speed()] = res.completed
+        elif kind == "course":
+            d = res.to_dict()
+            courses.setdefault(alg, {})["%s:%s" % (setup.course, setup.lane)] = {
+                k: d[k] for k in ("completed", "end_reason", "route", "completion", "distance_m", "speed",
+                                  "mean_abs_cte_m", "max_abs_cte_m")}
         else:
             cond.setdefault(alg, {})[setup.conditions[0]] = res.completed
     top_speed = {}  # type: Dict[str, Dict[str, Optional[float]]]
@@ -145,12 +171,14 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
                 else:
                     break
             top_speed[alg][lane] = best
-    return {"table": table, "top_speed": top_speed, "conditions": cond,
+    skipped = {c: why for c, why in ((c, course_lanes(c, plan.seed)[1]) for c in plan.courses) if why}
+    return {"table": table, "top_speed": top_speed, "conditions": cond, "courses": courses,
+            "courses_skipped": skipped,
             "top_speed_grid": {lane: list(plan.top_speeds.get(lane, ())) for lane in plan.lanes},
             "plan": {"algorithms": list(plan.algorithms), "lanes": list(plan.lanes), "laps": plan.laps,
                      "attempts": plan.attempts, "course": plan.course, "seed": plan.seed,
                      "top_speed_laps": plan.top_speed_laps, "condition_laps": plan.condition_laps,
-                     "conditions": list(plan.conditions)}}
+                     "conditions": list(plan.conditions), "courses": list(plan.courses)}}
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
@@ -209,6 +237,26 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
             row = summary["conditions"].get(a, {})
             share = np.mean([bool(row.get(c)) for c in conds]) if conds else float("nan")
             out.append("| %s | %s | %.0f%% |" % (a, " | ".join(_fmt(row.get(c)) for c in conds), 100 * share))
+    if summary.get("courses") or summary.get("courses_skipped"):
+        cols = sorted({k for row in summary.get("courses", {}).values() for k in row},
+                      key=lambda k: (plan.get("courses", []).index(k.split(":")[0])
+                                     if k.split(":")[0] in plan.get("courses", []) else 99, k))
+        out += ["", "## Adaptability across courses: %d lap(s) per lane (an open route: to its end), clear conditions"
+                % plan["condition_laps"], "",
+                "Cells: completed, else the end reason and the share of the laps / route done.", "",
+                "| algorithm | " + " | ".join(cols) + " | share |", "|---|" + "---|" * (len(cols) + 1)]
+        for a in algs:
+            row = summary.get("courses", {}).get(a, {})
+            cells = []
+            for c in cols:
+                d = row.get(c)
+                cells.append("-" if d is None else ("yes" if d["completed"] else "%s %.0f%%" % (
+                    d["end_reason"], 100 * d["completion"])))
+            share = np.mean([bool(row.get(c, {}).get("completed")) for c in cols]) if cols else float("nan")
+            out.append("| %s | %s | %.0f%% |" % (a, " | ".join(cells), 100 * share))
+        for c, why in sorted(summary.get("courses_skipped", {}).items()):
+            out.append("")
+            out.append("Course `%s` skipped: %s" % (c, why))
     if figures:
         out += ["", "## Figures", ""] + ["![%s](%s)" % (os.path.basename(f), os.path.basename(f)) for f in figures]
     return "\n".join(out) + "\n"
@@ -287,10 +335,42 @@ def _gps_speed(gps: np.ndarray) -> Optional[Tuple[np.ndarray, np.ndarray]]:
     return speed_from_fixes(gps[:, 0], gps[:, 1], gps[:, 2])
 
 
+def write_course_figure(summary: Mapping[str, Any], out_dir: str) -> List[str]:
+    """The course axis as a picture: share of the laps / route done, algorithm x course lane."""
+    rows = summary.get("courses") or {}
+    if not rows:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    algs = [a for a in summary["plan"]["algorithms"] if a in rows]
+    cols = sorted({k for r in rows.values() for k in r})
+    grid = np.array([[rows[a].get(c, {}).get("completion", np.nan) for c in cols] for a in algs], float)
+    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(cols), 1.2 + 0.5 * len(algs)))
+    im = ax.imshow(grid, vmin=0.0, vmax=1.0, cmap="RdYlGn", aspect="auto")
+    ax.set_xticks(range(len(cols)))
+    ax.set_xticklabels(cols, rotation=45, ha="right", fontsize=8)
+    ax.set_yticks(range(len(algs)))
+    ax.set_yticklabels(algs)
+    for i in range(len(algs)):
+        for j in range(len(cols)):
+            if math.isfinite(grid[i, j]):
+                ax.text(j, i, "%.0f" % (100 * grid[i, j]), ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=ax, label="share done")
+    ax.set_title("Adaptability across courses (share of the laps / route done)")
+    fig.tight_layout()
+    path = os.path.join(out_dir, "courses.png")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
+
+
 def write_report(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: StudyPlan, out_dir: str) -> str:
     os.makedirs(out_dir, exist_ok=True)
     summary = summarize(results, plan)
-    figures = write_figures(results, out_dir)
+    figures = write_figures(results, out_dir) + write_course_figure(summary, out_dir)
     with open(os.path.join(out_dir, "study.json"), "w") as fh:
         json.dump(summary, fh, indent=1, default=float)
     path = os.path.join(out_dir, "report.md")

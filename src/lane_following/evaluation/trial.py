@@ -36,6 +36,8 @@ from lane_following.preprocess import PreprocessConfig, Preprocessor
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
 
 DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
+OTHER_LANE_SPEED = 1.5  # m/s on the lanes of other courses (forward, reverse, lane): the paper's slower speed
+OPEN_ROUTE_END_MARGIN_M = 0.5  # m: an open route is completed this close to its end
 PHYSICS_DT = 0.01  # s: simulation step (the controller's timer runs on it)
 
 @dataclass(frozen=True)
@@ -48,7 +50,10 @@ class Attempt:
         completed: all laps done without departure or stop.
         end_reason: "completed", "departure", "stopped", "timeout".
         end_detail: where and how it ended (s along the lane, wheel offsets, heading error).
-        laps_completed, lap_times_s: laps timed across the start line.
+        laps_completed, lap_times_s: laps timed across the start line (none on an open route).
+        route: "loop" (laps) or "open" (from the start to the end of the road).
+        distance_m: distance driven.
+        completion: fraction done of the laps (loop) or of the route from the start point (open), 0..1.
         duration_s: simulated time.
         mean_abs_cte_m, max_abs_cte_m: cross-track error of the rear axle.
         departures: lane departures (0 or 1: the first ends the attempt).
@@ -71,6 +76,9 @@ class Attempt:
     top_speed_mps: float
     frame_ms: Tuple[float, ...] = field(repr=False)
     end_detail: str = ""
+    route: str = "loop"
+    distance_m: float = 0.0
+    completion: float = 0.0
     status_counts: Dict[str, int] = field(default_factory=dict)
     signals: Dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
@@ -104,13 +112,15 @@ class TrialResult:
             "laps_completed": a.laps_completed, "lap_times_s": [round(x, 3) for x in a.lap_times_s],
             "mean_lap_time_s": (round(float(np.mean(a.lap_times_s)), 3) if a.lap_times_s else None),
             "end_reason": a.end_reason, "departures": sum(r.departures for r in self.attempt_results),
+            "route": a.route, "distance_m": round(a.distance_m, 2), "completion": round(a.completion, 4),
             "mean_abs_cte_m": round(a.mean_abs_cte_m, 4), "max_abs_cte_m": round(a.max_abs_cte_m, 4),
             "top_speed_mps": round(a.top_speed_mps, 3), "duration_s": round(a.duration_s, 2),
             "frame_ms_p50": _pct(frame_ms, 50), "frame_ms_p99": _pct(frame_ms, 99),
             "status_counts": dict(a.status_counts),
             "attempt_log": [{"seed": r.seed, "start_s": round(r.start_s, 2), "end_reason": r.end_reason,
                              "end_detail": r.end_detail,
-                             "laps_completed": r.laps_completed, "duration_s": round(r.duration_s, 2)}
+                             "laps_completed": r.laps_completed, "completion": round(r.completion, 4),
+                             "duration_s": round(r.duration_s, 2)}
                             for r in self.attempt_results],
             "comfort": self.comfort,
         }
@@ -127,23 +137,25 @@ class TrialSetup:
     algorithm: str
     lane: str = "outer"
     laps: int = 5
-    speed: Optional[float] = None  # m/s; None = DEFAULT_SPEED[lane]
+    speed: Optional[float] = None  # m/s; None = DEFAULT_SPEED[lane] (OTHER_LANE_SPEED on other lanes)
     course: str = "lot_h_replica"
     conditions: Tuple[str, ...] = ()
     attempts: int = 5
     seed: int = 0
     latency_ms: Optional[float] = None  # None = measured processing time of each frame
-    time_limit_factor: float = 2.0  # time limit = factor * laps * lap length / speed + 20 s
+    distance_m: Optional[float] = None  # m: a short trial, completed after this distance (before the laps)
+    time_limit_factor: float = 2.0  # time limit = factor * laps * lap length (open: route left) / speed + 20 s
     record_signals: bool = True
 
     def lane_speed(self) -> float:
-        return float(DEFAULT_SPEED[self.lane] if self.speed is None else self.speed)
+        return float(DEFAULT_SPEED.get(self.lane, OTHER_LANE_SPEED) if self.speed is None else self.speed)
 
 
 def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
               detector_factory: Optional[Callable[[], LaneDetector]] = None,
               course: Any = None, progress: Optional[Callable[[float], None]] = None) -> TrialResult:
-    """Run up to ``setup.attempts`` attempts until one completes ``setup.laps`` laps.
+    """Run up to ``setup.attempts`` attempts until one completes ``setup.laps`` laps (on an open route: until
+    one reaches the end of the road; ``laps`` is not used there).
 
     Args:
         setup: the trial.
@@ -155,8 +167,6 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
         course: a ready course object (else built from ``setup.course``).
         progress: called with the fraction done (0..1) of the current attempt, now and then.
     """
-    if setup.lane not in DEFAULT_SPEED:
-        raise TrialError("lane must be outer or inner, got %r" % setup.lane)
     if setup.laps < 1 or setup.attempts < 1:
         raise TrialError("laps and attempts must be >= 1")
     preset = dict(preset or {})
@@ -167,7 +177,11 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
                                            strict=True)
     if course is None:
         course = make_course(setup.course, seed=setup.seed)
+    if setup.lane not in course.lanes:
+        raise TrialError("course %r has no lane %r (lanes: %s)"
+                         % (getattr(course, "name", setup.course), setup.lane, ", ".join(sorted(course.lanes))))
     lane_len = course.lanes[setup.lane].length_m
+    is_open = not course.lanes[setup.lane].closed
     pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}), strict=True)
     ctrl_values = dict(preset.get("vehicle_controller", {}))
     ctrl_values.update(drive_on=True, speed=speed, speed_limit=max(speed, float(ctrl_values.get("speed_limit", 0.0))))
@@ -182,8 +196,8 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
     attempts: List[Attempt] = []
     for k in range(setup.attempts):
         # Each attempt starts somewhere else on the lane with its own noise: a retry on the real course
-        # also started wherever the car was.
-        start_s = 0.0 if k == 0 else float(rng.uniform(0.0, lane_len))
+        # also started wherever the car was (on an open route, in its first half).
+        start_s = 0.0 if k == 0 else float(rng.uniform(0.0, 0.5 * lane_len if is_open else lane_len))
         seed = setup.seed + 1000 * k
         sim = Simulator(course, lane=setup.lane, conditions=setup.conditions, seed=seed,
                         config=replace(sim_cfg, seed=seed))
@@ -197,6 +211,11 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
     comfort = _comfort(attempts[-1], speed) if setup.record_signals else {}
     return TrialResult(setup.algorithm, setup.lane, speed, setup.laps, setup.course, tuple(setup.conditions),
                        len(attempts), attempts[-1].completed, tuple(attempts), comfort)
+
+
+def default_lane(course: Any) -> str:
+    """``outer`` where the course has one (Lot H, the loops), else its first lane."""
+    return "outer" if "outer" in course.lanes else next(iter(course.lanes))
 
 
 def _apply(sim: Simulator, cmd: Any) -> None:
@@ -217,8 +236,14 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     for ev in ctrl.set_config(ctrl_cfg):  # drive_on: false -> true, as from rqt_reconfigure
         if ev is Event.ENABLE:
             sim.enable()
-    judge = AttemptJudge(setup.laps, time_limit_s(setup.laps, lane_len, speed, setup.time_limit_factor),
-                         startup_timeout=LOCKSTEP_STARTUP_TIMEOUT_S)
+    is_open = not sim.lane.closed
+    route_end = lane_len - OPEN_ROUTE_END_MARGIN_M if is_open else None
+    s_first = sim.truth.s
+    # An open route's time limit counts the road left from the start point as one lap.
+    limit = time_limit_s(1, max(lane_len - s_first, 1.0), speed, setup.time_limit_factor) if is_open else \
+        time_limit_s(setup.laps, lane_len, speed, setup.time_limit_factor)
+    judge = AttemptJudge(setup.laps, limit,
+                         startup_timeout=LOCKSTEP_STARTUP_TIMEOUT_S, route_end_m=route_end, distance_m=setup.distance_m)
     pending: List[Tuple[float, float, LaneEstimate]] = []  # (arrival time, capture stamp, estimate)
     frame_ms: List[float] = []
     status_counts: Dict[str, int] = {}
@@ -281,7 +306,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
                 gps.append((g.t, g.latitude, g.longitude))
         end_reason = judge.update(TruthSample.from_state(truth, st.speed))
         if progress is not None and end_reason is None:
-            frac = min(1.0, truth.progress / (setup.laps * lane_len)) if lane_len > 0 else 0.0
+            frac = judge.progress() if is_open or setup.distance_m else \
+                min(1.0, truth.progress / (setup.laps * lane_len))
             if frac - last_progress >= 0.01:
                 last_progress = frac
                 progress(frac)
@@ -293,8 +319,15 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     wheels = ", ".join("%s %+.2f" % (n, o) for n, o in zip(("RL", "RR", "FL", "FR"), truth.wheel_offsets))
     end_detail = "t %.1f s, s %.1f m, cte %+.2f m, heading error %+.1f deg, wheel offsets (m, + left) %s" % (
         truth.t, truth.s, truth.cte, math.degrees(truth.heading_error), wheels)
+    if setup.distance_m:
+        completion = min(1.0, float(truth.distance) / setup.distance_m)
+    elif is_open:
+        completion = min(1.0, max(0.0, (truth.s - s_first) / max(route_end - s_first, 1e-9)))
+    else:
+        completion = 1.0 if end_reason == "completed" else min(1.0, (truth.laps + truth.lap_fraction) / setup.laps)
     return Attempt(seed=seed, start_s=start_s, completed=end_reason == "completed", end_reason=end_reason,
-                   end_detail=end_detail,
+                   end_detail=end_detail, route="open" if is_open else "loop", distance_m=float(truth.distance),
+                   completion=float(completion),
                    laps_completed=int(truth.laps), lap_times_s=tuple(float(x) for x in truth.lap_times),
                    duration_s=float(truth.t), mean_abs_cte_m=abs_cte_sum / max(1, n_cte),
                    max_abs_cte_m=float(truth.max_abs_cte), departures=int(truth.departures),
