@@ -97,3 +97,23 @@ def test_a_one_lane_road_gives_a_route_in_each_direction() -> None:
     for r in (a, b):
         d = nearest_on_polyline(truth, r.points, closed=True)[0]
         assert d.mean() <= 0.2 and d.max() <= 0.5
+
+
+def test_the_routes_written_as_yaml_load_as_a_course(tmp_path) -> None:
+    import cv2
+    import yaml
+
+    from lane_following.sim.course import load_course
+
+    spec, geo, image, info = _map("hairpin", 20.0)
+    net = network.extract_network(image, info)
+    assert cv2.imwrite(str(tmp_path / "hairpin.png"), image)
+    (tmp_path / "hairpin.yaml").write_text(yaml.safe_dump({
+        "field_image_file": "hairpin.png", "pixels_per_meter": info.pixels_per_meter,
+        "x_center_img": info.x_center_img, "y_center_img": info.y_center_img}))
+    (tmp_path / "routes.yaml").write_text(yaml.safe_dump(network.network_yaml_dict(net, "found", "hairpin.yaml")))
+    course = load_course(str(tmp_path / "routes.yaml"))
+    assert sorted(course.lanes) == ["inner", "outer"] and course.ground.width == image.shape[1]
+    assert course.lane("inner").length_m == pytest.approx(net.routes["inner"].length_m, rel=0.01)
+    # The 4.0 m hairpin; the traced points (cm noise every 0.5 m) read a tighter radius at the ends of the arcs.
+    assert 2.5 < course.lane("inner").min_radius_m < 4.6

@@ -177,7 +177,7 @@ def test_config_combinations_are_checked() -> None:
     with pytest.raises(ConfigError):
         SimulatorConfig(decel_limit=7.0, max_decel=2.0)
     with pytest.raises(ConfigError):
-        SimulatorConfig(lane="middle")
+        SimulatorConfig(lane="Middle lane")  # not a lane name; whether the course has it is the Simulator's check
     with pytest.raises(ConfigError):
         SimulatorConfig(conditions="sunny, Tree Shadows")
     with pytest.raises(ConfigError):

@@ -185,6 +185,10 @@ def _run_ros(args: Any) -> Any:
 
 def run_trial_cmd(args: Any) -> int:
     if args.ros:
+        if getattr(args, "distance", None) is not None:
+            from lane_following.evaluation.attempt import TrialError
+
+            raise TrialError("--distance is for lock-step trials; a ROS-mode trial drives its laps")
         if args.lane is None:
             args.lane = "outer"
         result = _run_ros(args)
