@@ -21,7 +21,9 @@ Behaviour:
   the road-wheel limit, rate-limited at ``steering_wheel_velocity_deg / steering_ratio``
   per second of road-wheel angle (the same limit is sent to the DBW), times the
   steering ratio for ``SteeringCmd``; in twist mode the bicycle model
-  ``yaw_rate_gain * v * tan(delta) / wheelbase`` gives ``angular.z``.
+  ``yaw_rate_gain * v * tan(delta) / wheelbase`` gives ``angular.z`` (``twist_law: ours``), or the
+  original REU controller's ``-atan2(offset, lookahead) * twist_multiplier`` of the last good estimate
+  (``twist_law: reu``, :mod:`lane_following.control.reu`; not rate-limited, 0 whenever the speed is 0).
   REP 103 signs: > 0 turns left; a lane centre right of the image centre steers right.
 * Timing: a command goes out for every estimate; the timer re-sends when waiting
   for its next tick would leave more than ``heartbeat_period`` between commands,
@@ -113,10 +115,12 @@ from lane_following.control.law import (
     twist_fields,
     ulc_cmd_fields,
 )
+from lane_following.control.reu import reu_twist_yaw_rate
 from lane_following.lane import LaneStatus
 from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 MODES = ("dbw", "twist")
+TWIST_LAWS = ("ours", "reu")
 
 # Float noise in timer stamps must not skip a heartbeat.
 _TIME_EPS = 1e-9  # s
@@ -221,8 +225,8 @@ class VehicleControllerConfig(ConfigBase):
     # speed
     speed: float = cfg_field(1.0, 0.0, 11.0)  # m/s
     speed_limit: float = cfg_field(3.0, 0.0, 11.0)  # m/s
-    accel_limit: float = cfg_field(0.5, 0.1, 3.0)  # m/s^2
-    decel_limit: float = cfg_field(1.0, 0.1, 5.0)  # m/s^2
+    accel_limit: float = cfg_field(0.5, 0.0, 3.0)  # m/s^2, 0 = the ULC's default
+    decel_limit: float = cfg_field(1.0, 0.0, 5.0)  # m/s^2, 0 = the ULC's default
     stop_decel: float = cfg_field(3.0, 0.1, 5.0)  # m/s^2
     stop_jerk: float = cfg_field(8.0, 1.0, 50.0)  # m/s^3
     # steering
@@ -233,6 +237,9 @@ class VehicleControllerConfig(ConfigBase):
     # twist
     wheelbase: float = cfg_field(1.75, 0.1, 10.0)  # m
     yaw_rate_gain: float = cfg_field(1.0, 0.0, 5.0)  # unitless
+    # twist_law
+    twist_law: str = cfg_field("ours")
+    twist_multiplier: float = cfg_field(1.0, 0.0, 2.0)  # rad/s per rad
     # safety
     stale_timeout: float = cfg_field(0.15, 0.02, 0.5)  # s
     no_lines_timeout: float = cfg_field(1.0, 0.0, 3.0)  # s
@@ -249,6 +256,9 @@ class VehicleControllerConfig(ConfigBase):
     def check(self) -> None:
         if self.mode not in MODES:
             raise ConfigError("VehicleControllerConfig.mode must be one of %s, got %r" % (", ".join(MODES), self.mode))
+        if self.twist_law not in TWIST_LAWS:
+            raise ConfigError("VehicleControllerConfig.twist_law must be one of %s, got %r"
+                              % (", ".join(TWIST_LAWS), self.twist_law))
         if self.speed > self.speed_limit:
             raise ConfigError("VehicleControllerConfig.speed=%r m/s exceeds speed_limit=%r m/s"
                               % (self.speed, self.speed_limit))
@@ -421,6 +431,8 @@ class VehicleControllerCore:
         """Forget the input, the steering state and the command timing; keep drive_on and the latches."""
         self._clear_input()
         self._target = 0.0  # rad, road wheel, unclamped
+        self._target_xy = (0.0, 1.0)  # (offset, lookahead) of the last good estimate, for twist_law reu
+        self._parsed_xy = (0.0, 1.0)  # the same of the estimate _parse accepted last
         self._angle = 0.0  # rad, road wheel, last sent
         self._last_sent = None  # type: Optional[float]
         self._last_reason = None  # type: Optional[SafetyReason]
@@ -676,6 +688,7 @@ class VehicleControllerCore:
                 if good:  # a blind frame (no centre, or a low confidence) holds the target
                     assert target is not None
                     self._target = target
+                    self._target_xy = self._parsed_xy
             return self._emit(now)
         except Exception as exc:  # noqa: BLE001 - any failure must end in a stop command
             return self._internal_error(now, exc)
@@ -768,6 +781,7 @@ class VehicleControllerCore:
         except ControlInputError as exc:  # the checks above make this unreachable; keep a named reason anyway
             raise _Rejected(InputFault.NOT_FINITE, str(exc)) from None
         self._image_size = size
+        self._parsed_xy = ((cx - centre) / centre, (h - cy) / h)
         return status, angle, float(confidence) >= cfg.min_confidence
 
     @staticmethod
@@ -900,7 +914,7 @@ class VehicleControllerCore:
             road_wheel_angle_rad=angle,
             steering_wheel_angle_rad=road_to_steering_wheel_angle(angle, cfg.steering_ratio),
             steering_wheel_velocity_radps=cfg.steering_wheel_velocity_radps,
-            yaw_rate_radps=bicycle_yaw_rate(speed, angle, cfg.wheelbase, cfg.yaw_rate_gain),
+            yaw_rate_radps=self._yaw_rate(speed, angle),
             linear_accel_mps2=cfg.accel_limit,
             linear_decel_mps2=cfg.decel_limit if ok else cfg.stop_decel,
             enable=self._armed and reason not in DBW_REASONS,
@@ -912,6 +926,13 @@ class VehicleControllerCore:
         )
         self._commit(command)
         return command
+
+    def _yaw_rate(self, speed: float, angle: float) -> float:
+        """Twist ``angular.z`` (rad/s): the bicycle model of ``angle``, or the REU law of the last good centre."""
+        cfg = self._config
+        if cfg.twist_law == "reu":
+            return reu_twist_yaw_rate(*self._target_xy, cfg.twist_multiplier) if speed > 0.0 else 0.0
+        return bicycle_yaw_rate(speed, angle, cfg.wheelbase, cfg.yaw_rate_gain)
 
     def _commit(self, command: Command) -> None:
         self._seq = command.seq

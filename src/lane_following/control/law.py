@@ -273,7 +273,7 @@ def ulc_cmd_fields(speed: float, enable: bool, linear_accel: float, linear_decel
     Args:
         speed: m/s, >= 0 (the controller never reverses).
         enable: sets ``enable_pedals``, ``enable_shifting`` and ``shift_from_park``.
-        linear_accel, linear_decel: m/s^2, > 0.
+        linear_accel, linear_decel: m/s^2, >= 0; 0 = the ULC's default (what the REU code sent).
         jerk_limit_throttle, jerk_limit_brake: m/s^3, >= 0; 0 = the ULC's default.  As in Dataspeed's
             ULC, the throttle limit bounds the rate at which the acceleration command rises (releasing the
             brake at the end of a stop included), the brake limit the rate at which it falls.
@@ -283,8 +283,9 @@ def ulc_cmd_fields(speed: float, enable: bool, linear_accel: float, linear_decel
         raise ControlInputError("speed must be >= 0 m/s, got %r" % speed)
     accel = _finite("linear_accel", linear_accel)
     decel = _finite("linear_decel", linear_decel)
-    if accel <= 0.0 or decel <= 0.0:
-        raise ControlInputError("linear_accel and linear_decel must be > 0 m/s^2, got %r, %r" % (accel, decel))
+    if accel < 0.0 or decel < 0.0:
+        raise ControlInputError("linear_accel and linear_decel must be >= 0 m/s^2 (0 = the ULC's default), got "
+                                "%r, %r" % (accel, decel))
     jt = _finite("jerk_limit_throttle", jerk_limit_throttle)
     jb = _finite("jerk_limit_brake", jerk_limit_brake)
     if jt < 0.0 or jb < 0.0:
