@@ -106,3 +106,43 @@ def test_lsrl_angle_law_dead_band() -> None:
 def test_lsrl_angle_law_refuses_bad_input(args) -> None:
     with pytest.raises(ReuLawError):
         lsrl_reu_steering(*args)
+
+
+# ------------------------------------------------------------------ LSRL's angle law in the detector
+
+def _lsrl(config: dict, scene):
+    import detector_frames as F
+    from lane_following.detectors import create
+
+    det = create("lsrl", config)
+    for _ in range(3):
+        est = det.detect(F.lane_mask(scene)).estimate
+    return est
+
+
+def test_lsrl_detector_reu_angle_law_dead_band_keeps_a_centred_lane_straight() -> None:
+    import detector_frames as F
+
+    # A lane offset a little to the left: the centre law reports it left of midx, the REU law's dead-band
+    # reports exactly midx (straight ahead).
+    scene = F.LaneScene(lateral_m=0.2)
+    centre = _lsrl({}, scene)
+    reu = _lsrl({"angle_law": "reu"}, scene)
+    assert centre.status == reu.status == LaneStatus.TWO_LINES
+    assert centre.cx < centre.midx - 3.0
+    assert reu.cx == reu.midx and reu.cy == centre.cy
+    # Without the dead-band the same frame steers left by a small s: 0 < -offset < dead_band.
+    no_band = _lsrl({"angle_law": "reu", "dead_band": 0.0}, scene)
+    assert -0.15 < no_band.offset < 0.0
+
+
+def test_lsrl_detector_reu_angle_law_outside_the_dead_band_steers_by_s() -> None:
+    import detector_frames as F
+
+    scene = F.LaneScene(lateral_m=-0.6, heading_rad=math.radians(5.0))  # lane well to the right
+    reu = _lsrl({"angle_law": "reu"}, scene)
+    assert reu.has_center
+    assert 0.15 <= reu.offset <= 1.0  # steers right, by at least the dead-band, at most the clamp
+    # s = deg * 8 / 360 exactly: the reported offset is a value of the law, never between 0 and the band.
+    deg = reu.offset * 360.0 / 8.0
+    assert lsrl_reu_steering(deg) == pytest.approx(reu.offset)

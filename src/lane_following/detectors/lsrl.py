@@ -13,6 +13,13 @@
    a line at the image edge (the paper's fallback, ``fallback = edge``).
 5. The lane centre is the midpoint of the two lines at the look-ahead row, mapped back to the input
    image (``cx``, ``cy`` are input pixels, not bird's-eye pixels).
+6. Optionally (``angle_law = reu``) the original bird's-eye node's own law replaces the centre: the angle
+   (deg) of the line from the bird's-eye bottom centre to that midpoint becomes a steering value
+   ``s`` (:func:`lane_following.control.reu.lsrl_reu_steering`: ``deg / 2 * 8 / 180`` clamped to +-1, a
+   dead-band of ``dead_band``), reported as a centre at normalised offset ``s`` (``cx = midx * (1 + s)``)
+   on the same row, so the controller (either Twist law, or the DBW law) steers by ``s``; inside the
+   dead-band the car drives straight. Optional segment extension (``extension_factor``, the original's
+   1.5x) runs before the fit.
 
 State (cleared by :meth:`LsrlDetector.reset`): the dynamic midpoint line ``x = m y + b`` and the lane
 width, in bird's-eye pixels, both updated on frames where both lines were fitted.
@@ -25,6 +32,7 @@ from typing import Optional, Tuple
 import cv2
 import numpy as np
 
+from lane_following.control.reu import lsrl_reu_steering
 from lane_following.detectors import common
 from lane_following.detectors.base import LaneDetector, LaneEstimate, LaneStatus, register
 from lane_following.params import ConfigBase, ConfigError, cfg_field
@@ -33,6 +41,7 @@ SAMPLE_STEP_PX = 2.0  # points sampled along each kept segment for the fit: weig
 MIN_WARP_PX = 8  # smallest bird's-eye side (px), whatever the fractions and the input size
 MAX_MIDPOINT_SLOPE = 1.0  # |dx/dy| of the stored midpoint line; steeper means a bad fit, not a lane
 FALLBACKS = ("lane_width", "edge")
+ANGLE_LAWS = ("centre", "reu")
 
 
 @dataclass(frozen=True)
@@ -57,16 +66,21 @@ class LsrlConfig(ConfigBase):
     min_line_length_px: int = cfg_field(10, 0, 1000)
     max_line_gap_px: int = cfg_field(10, 0, 1000)
     min_abs_slope: float = cfg_field(1.5, 0.0, 100.0)
+    extension_factor: float = cfg_field(1.0, 1.0, 5.0)
     min_side_points: int = cfg_field(10, 2, 10000)
     lookahead_frac: float = cfg_field(0.5, 0.0, 1.0)
     dynamic_midpoint: bool = cfg_field(True)
     fallback: str = cfg_field("lane_width")
     lane_width_frac: float = cfg_field(0.667, 0.05, 2.0)
+    angle_law: str = cfg_field("centre")
+    dead_band: float = cfg_field(0.15, 0.0, 1.0)
 
     def check(self) -> None:
         name = type(self).__name__
         if self.fallback not in FALLBACKS:
             raise ConfigError("%s.fallback must be one of %s, got %r" % (name, FALLBACKS, self.fallback))
+        if self.angle_law not in ANGLE_LAWS:
+            raise ConfigError("%s.angle_law must be one of %s, got %r" % (name, ANGLE_LAWS, self.angle_law))
         # A trapezoid with horizontal top and bottom edges of positive length is convex: the warp is valid.
         if self.src_bottom_y_frac - self.src_top_y_frac < 0.05:
             raise ConfigError("%s: src_bottom_y_frac (%g) must exceed src_top_y_frac (%g) by at least 0.05"
@@ -140,7 +154,10 @@ class LsrlDetector(LaneDetector):
         edges = common.canny(bev, cfg.canny_low, cfg.canny_high)
         raw = common.hough_segments(edges, cfg.hough_rho_px, cfg.hough_theta_deg, cfg.hough_threshold,
                                     cfg.min_line_length_px, cfg.max_line_gap_px)
-        return raw, common.filter_segments(raw, cfg.min_line_length_px, cfg.min_abs_slope)
+        kept = common.filter_segments(raw, cfg.min_line_length_px, cfg.min_abs_slope)
+        if cfg.extension_factor > 1.0:
+            kept = common.extend_segments(kept, cfg.extension_factor, float("inf"))
+        return raw, kept
 
     def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
         cfg = self.config  # type: LsrlConfig
@@ -172,6 +189,8 @@ class LsrlDetector(LaneDetector):
         xr = right[0] * y_look + right[1]
         bev_centre = np.array([[0.5 * (xl + xr), y_look]])
         cx, cy = common.transform_points(self._unwarp, bev_centre)[0]
+        if cfg.angle_law == "reu":
+            cx = self.reu_centre_x(float(bev_centre[0, 0]), y_look, bw, bh, image.shape[1])
         if n_found == 2:
             # Lines are parallel in a bird's-eye view: one width holds at every row. A width far from
             # the configured one is a misdetection, not a new lane: it is not remembered.
@@ -195,6 +214,17 @@ class LsrlDetector(LaneDetector):
             dbg = self._draw(image, bev, est, raw, left_segs, right_segs, left, right, y_look, (mid_m, mid_b),
                              (left_fit is not None, right_fit is not None))
         return est, dbg
+
+    def reu_centre_x(self, xc: float, y_look: float, bw: int, bh: int, width: int) -> float:
+        """``angle_law = reu``: the input-pixel ``cx`` whose normalised offset is the REU steering value.
+
+        The angle is that of the line from the bird's-eye bottom centre to ``(xc, y_look)`` (deg, > 0 = the
+        centre lies right, so ``s > 0`` steers right like a centre right of ``midx``).
+        """
+        heading_deg = float(np.degrees(np.arctan2(xc - (bw - 1) / 2.0, max(bh - 1.0 - y_look, 1.0))))
+        s = lsrl_reu_steering(heading_deg, self.config.dead_band)
+        midx = width / 2.0
+        return midx + s * midx
 
     def _fit_side(self, segs: np.ndarray) -> Optional[Tuple[float, float]]:
         """Least-squares ``x = m y + b`` through points sampled along one side's segments (None if too few)."""
