@@ -45,6 +45,17 @@ through dynamic_reconfigure; some detectors add a bird's-eye perspective warp
    ROI's size (bird's-eye view).
 7. **Canny** (``canny_*``).
 
+Variants (``preprocessor_mode``, the REU code's ``preprocessor`` launch argument; one dispatch at the top
+of :meth:`Preprocessor.process`, each variant a function of its own):
+
+* ``generic`` (the default): the steps above.
+* ``easy_birdseye``: steps 1-4 and 7 of the generic pipeline, with a bird's-eye *squeeze* in place of the
+  polygon mask and the quad warp: the ROI's top and bottom edges are pulled inward by
+  ``squeeze_factor_top`` / ``squeeze_factor_bottom`` of its width on each side (:func:`squeeze_matrix`).
+* ``crop_only``: the ROI in grayscale (:func:`crop_only`).
+* ``passthrough``: the whole frame in grayscale (:func:`passthrough`), for detectors that crop and
+  threshold themselves.  The bus is mono8, so a colour frame is converted.
+
 The output is always ``(h, w) uint8`` mono8: if both grayscale and threshold are
 off, the colour ROI is still converted to grey before the mask (downstream
 detectors read one channel).  Everything that depends only on the config and
@@ -70,11 +81,15 @@ from lane_following.params import ConfigBase, ConfigError, cfg_field
 __all__ = [
     "OPENCV_THREADS",
     "THRESHOLD_MODES",
+    "PREPROCESSOR_MODES",
     "PreprocessConfig",
     "PreprocessError",
     "PreprocessResult",
     "Preprocessor",
     "contrast_lut",
+    "crop_only",
+    "passthrough",
+    "squeeze_matrix",
     "contrast_mask",
     "keep_elongated",
     "paint_bands",
@@ -88,6 +103,7 @@ Roi = Tuple[int, int, int, int]  # x0, y0, x1, y1 (px, exclusive ends) in the in
 _MIN_AREA_FRAC = 1e-4  # a polygon/quad smaller than this fraction of the ROI is degenerate
 _MAX_CACHED_SIZES = 8  # input sizes whose masks/matrices are kept (a node sees one size)
 THRESHOLD_MODES = ("adaptive", "fixed")
+PREPROCESSOR_MODES = ("generic", "easy_birdseye", "crop_only", "passthrough")
 # OpenCV threads the preprocessor node uses: every call here works on a band of a few dozen rows, where
 # handing work to a pool costs more than it saves (measured 1.4 ms p50 with 1 thread, 2.8 ms with 2 on
 # 2 cores), and the detector and controller need the other core.
@@ -110,6 +126,9 @@ class PreprocessConfig(ConfigBase):
 
     CFG = "Preprocessor"
 
+    preprocessor_mode: str = cfg_field("generic")
+    squeeze_factor_top: float = cfg_field(0.0, 0.0, 0.45)
+    squeeze_factor_bottom: float = cfg_field(0.35, 0.0, 0.45)
     crop_top_frac: float = cfg_field(0.45, 0.0, 1.0)
     crop_bottom_frac: float = cfg_field(1.0, 0.0, 1.0)
     crop_left_frac: float = cfg_field(0.0, 0.0, 1.0)
@@ -142,6 +161,9 @@ class PreprocessConfig(ConfigBase):
     debug_overlay: bool = cfg_field(True)
 
     def check(self) -> None:
+        if self.preprocessor_mode not in PREPROCESSOR_MODES:
+            raise ConfigError("preprocessor_mode must be one of %s, got %r" % (", ".join(PREPROCESSOR_MODES),
+                                                                             self.preprocessor_mode))
         if self.crop_top_frac >= self.crop_bottom_frac:
             raise ConfigError("crop_top_frac (%g) must be < crop_bottom_frac (%g)"
                               % (self.crop_top_frac, self.crop_bottom_frac))
@@ -484,6 +506,9 @@ class Preprocessor:
         self._quad = self._config.warp_points
         self._cache: Dict[Tuple[int, int], _SizeCache] = {}
         self._lut = contrast_lut(self._config.adaptive_contrast_min, self._config.adaptive_contrast_frac)
+        self._inner = None  # type: Optional[Preprocessor]  # easy_birdseye: the generic steps it runs first
+        self._squeeze_key = None  # type: Optional[Tuple[int, int]]
+        self._squeeze = np.eye(3)
 
     @property
     def config(self) -> PreprocessConfig:
@@ -529,7 +554,10 @@ class Preprocessor:
         image = np.asarray(image)
         if image.dtype != np.uint8 or image.ndim not in (2, 3):
             raise PreprocessError("expected a (H, W) or (H, W, 3) uint8 frame, got %s %s" % (image.dtype, image.shape))
-        x0, y0, x1, y1 = roi_bounds(image.shape[0], image.shape[1], self.config)
+        if self.config.preprocessor_mode == "passthrough":
+            x0, y0, x1, y1 = 0, 0, image.shape[1], image.shape[0]
+        else:
+            x0, y0, x1, y1 = roi_bounds(image.shape[0], image.shape[1], self.config)
         roi = image[y0:y1, x0:x1]
         if roi.ndim == 3:
             return cv2.cvtColor(roi, cv2.COLOR_BGR2GRAY)
@@ -550,6 +578,8 @@ class Preprocessor:
         """
         _check_image(image)
         cfg = self._config
+        if cfg.preprocessor_mode != "generic":
+            return self._variant(image, debug)
         geo = self._geometry(image.shape[0], image.shape[1])
         x0, y0, x1, y1 = geo.roi
         out = image[y0:y1, x0:x1]  # a view: every step below writes a new array
@@ -589,6 +619,41 @@ class Preprocessor:
         dbg = self._debug(image, geo, pre_warp) if debug else None
         return PreprocessResult(image=out, roi=geo.roi, debug=dbg, warp_matrix=geo.warp_matrix)
 
+    def _variant(self, image: np.ndarray, debug: bool) -> PreprocessResult:
+        """The non-generic variants (``preprocessor_mode``), see the module docstring."""
+        cfg = self._config
+        if cfg.preprocessor_mode == "passthrough":
+            out = passthrough(image)
+            roi = (0, 0, image.shape[1], image.shape[0])
+            return PreprocessResult(image=out, roi=roi, debug=_variant_debug(image, roi) if debug else None)
+        if cfg.preprocessor_mode == "crop_only":
+            roi = roi_bounds(image.shape[0], image.shape[1], cfg)
+            out = crop_only(image, roi)
+            return PreprocessResult(image=out, roi=roi, debug=_variant_debug(image, roi) if debug else None)
+        return self._easy_birdseye(image, debug)
+
+    def _easy_birdseye(self, image: np.ndarray, debug: bool) -> PreprocessResult:
+        """Generic crop, blur, grayscale and extraction; then the squeeze warp; then Canny if on."""
+        cfg = self._config
+        if self._inner is None:
+            import dataclasses
+
+            self._inner = Preprocessor(dataclasses.replace(cfg, preprocessor_mode="generic", mask_enable=False,
+                                                           warp_enable=False, canny_enable=False))
+        base = self._inner.process(image, debug=debug)
+        h, w = base.image.shape[:2]
+        key = (h, w)
+        if self._squeeze_key != key:
+            self._squeeze = squeeze_matrix(h, w, cfg.squeeze_factor_top, cfg.squeeze_factor_bottom)
+            self._squeeze_key = key
+        flags = cv2.INTER_NEAREST if cfg.threshold_enable else cv2.INTER_LINEAR
+        out = cv2.warpPerspective(base.image, self._squeeze, (w, h), flags=flags, borderMode=cv2.BORDER_CONSTANT,
+                                  borderValue=0)
+        if cfg.canny_enable:
+            out = cv2.Canny(out, cfg.canny_low, cfg.canny_high)
+        return PreprocessResult(image=np.ascontiguousarray(out), roi=base.roi, debug=base.debug,
+                                warp_matrix=self._squeeze)
+
     def _debug(self, image: np.ndarray, geo: _SizeCache, pre_warp: np.ndarray) -> np.ndarray:
         """Input dimmed outside the ROI, white pixels of the ROI in red, ROI box green, mask yellow, quad magenta."""
         cfg = self._config
@@ -607,6 +672,51 @@ class Preprocessor:
             quad = np.round(geo.quad_px).astype(np.int32) + offset
             cv2.polylines(dim, [quad], True, (255, 0, 255), 1)
         return dim
+
+
+def squeeze_matrix(height: int, width: int, top: float, bottom: float) -> np.ndarray:
+    """``(3, 3) float64`` perspective matrix of the easy bird's-eye squeeze of a ``height`` x ``width`` ROI.
+
+    The ROI rectangle maps onto a trapezoid of the same size whose top corners are pulled inward by
+    ``top * (width - 1)`` and bottom corners by ``bottom * (width - 1)`` on each side (``bottom > top``
+    narrows the near road, which the perspective widens, so converging lane lines come out parallel).
+
+    Args:
+        top, bottom: squeeze fractions in ``[0, 0.5)``.
+    """
+    if not (0.0 <= top < 0.5 and 0.0 <= bottom < 0.5):
+        raise PreprocessError("squeeze factors must lie in [0, 0.5), got top=%r bottom=%r" % (top, bottom))
+    sx, sy = float(width - 1), float(height - 1)
+    src = np.array([[0.0, 0.0], [sx, 0.0], [sx, sy], [0.0, sy]], np.float32)
+    dst = np.array([[top * sx, 0.0], [(1.0 - top) * sx, 0.0], [(1.0 - bottom) * sx, sy], [bottom * sx, sy]],
+                   np.float32)
+    return cv2.getPerspectiveTransform(src, dst)
+
+
+def crop_only(image: np.ndarray, roi: Roi) -> np.ndarray:
+    """The ``roi`` of ``image`` as a new ``(h, w) uint8`` grayscale array (``crop_only`` variant)."""
+    x0, y0, x1, y1 = roi
+    out = image[y0:y1, x0:x1]
+    if out.ndim == 3:
+        return cv2.cvtColor(out, cv2.COLOR_BGR2GRAY)
+    return np.ascontiguousarray(out).copy()
+
+
+def passthrough(image: np.ndarray) -> np.ndarray:
+    """The whole frame as a new ``(H, W) uint8`` grayscale array (``passthrough`` variant)."""
+    if image.ndim == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    return image.copy()
+
+
+def _variant_debug(image: np.ndarray, roi: Roi) -> np.ndarray:
+    """Input dimmed outside ``roi``, the ROI box in green (crop_only, passthrough)."""
+    x0, y0, x1, y1 = roi
+    bgr = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR) if image.ndim == 2 else image.copy()
+    dim = (bgr >> 1).astype(np.uint8)
+    dim[y0:y1, x0:x1] = bgr[y0:y1, x0:x1]
+    cv2.rectangle(dim, (x0, y0), (x1 - 1, y1 - 1), (0, 255, 0), 1)
+    return dim
 
 
 def _check_image(image: np.ndarray) -> None:
