@@ -55,7 +55,7 @@ def _kind(path: Path) -> Tuple[str, str]:
 
 
 def test_config_has_presets() -> None:
-    assert len(CONFIG_YAMLS) >= 10 and settings() == ["course", "highway"]
+    assert len(CONFIG_YAMLS) >= 10 and settings() == ["course", "highway", "reu"]
 
 
 @pytest.mark.parametrize("path", CONFIG_YAMLS, ids=lambda p: str(p.relative_to(CONFIG)))

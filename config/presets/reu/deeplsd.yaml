@@ -1,0 +1,23 @@
+# Preset: deeplsd as the original REU code ran it (setting "reu": the original's default values, each commented
+# with its original name; the course camera, 640x480; DeepLSD reads the grey ROI, so of the preprocessor only
+# the crop applies). `lanefollow trial --preset reu`,
+# `roslaunch lane_following follow_lane_one_car.launch lane_detector:=deeplsd` (preset:=reu).
+# Not reproduced: threshold 170 + dilated mask (paint_contrast is ours), extension 2, 5 Hz inference.
+preprocessor:
+  crop_top_frac: 0.55  # crop top 55 % (the launch yamls)
+lane_detector:
+  cut_spacing_px: 22  # 10 horizontal cut lines over the 216-row ROI
+  min_abs_slope: 0.3  # pin: slope > 0.3
+  min_length_px: 10.0  # length > 10
+  eps_px: 100.0  # DBSCAN eps 100
+  min_samples: 2  # DBSCAN min 2
+  offset_top_frac: 0.15625  # +-100 px one-line offset at 640 px width
+  offset_bottom_frac: 0.15625  # +-100 px one-line offset
+  publish_rate_hz: 60.0  # 60 Hz republish
+vehicle_controller:
+  speed: 1.0  # pin: speed 1.0 (0-5)
+  sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law
+  twist_law: reu  # angular.z = -atan2(x, y) * twist_multiplier in twist mode
+  twist_multiplier: 1.0  # pin: twist_multiplier 1.0 (0-2)
+  accel_limit: 0.0  # UlcCmd linear_accel 0 = the ULC's default
+  decel_limit: 0.0  # UlcCmd linear_decel 0 = the ULC's default

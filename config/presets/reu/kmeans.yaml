@@ -1,0 +1,23 @@
+# Preset: kmeans as the original REU code ran it (setting "reu": the original's default values, each commented
+# with its original name; the course camera, 640x480). `lanefollow trial --preset reu`,
+# `roslaunch lane_following follow_lane_one_car.launch lane_detector:=kmeans` (preset:=reu).
+# Not reproduced: the generic preprocessor's warp and polygon mask (their original values are not known here).
+preprocessor:
+  preprocessor_mode: generic  # pin: preprocessor:=generic
+  crop_top_frac: 0.55  # crop top 55 % (the launch yamls)
+  blur_kernel: 5  # pin: median blur 5
+  grayscale_enable: true  # pin: grayscale
+  threshold_mode: fixed  # the original's global white threshold
+  threshold_lower: 220  # white threshold >= 220
+  canny_enable: true  # Canny on
+lane_detector:
+  search_row_frac: 0.5  # pin: the middle row
+  band_half_frac: 0.0  # the middle row alone
+  min_lane_gap_frac: 0.15625  # minimum_lane_gap 100 px at 640 px width
+vehicle_controller:
+  speed: 1.0  # pin: speed 1.0 (0-5)
+  sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law (the course preset uses 0.65)
+  twist_law: reu  # angular.z = -atan2(x, y) * twist_multiplier in twist mode
+  twist_multiplier: 1.0  # pin: twist_multiplier 1.0 (0-2)
+  accel_limit: 0.0  # UlcCmd linear_accel 0 = the ULC's default
+  decel_limit: 0.0  # UlcCmd linear_decel 0 = the ULC's default

@@ -1,0 +1,90 @@
+"""The REU presets (``config/presets/reu/<algorithm>.yaml``) load strictly and hold the original code's values."""
+from __future__ import annotations
+
+import math
+import re
+
+import pytest
+
+from lane_following.control.controller import VehicleControllerConfig
+from lane_following.detectors import ALGORITHMS
+from lane_following.preprocess import PreprocessConfig
+from lane_following.presets import load_preset, preset_path, section_class
+
+W = 640  # px, the ACTor camera width the original's pixel values refer to
+
+# The original's values (issue 15), in our names: {algorithm: {section: {key: value}}}.
+GENERIC = {"preprocessor_mode": "generic", "crop_top_frac": 0.55, "blur_enable": True, "blur_kernel": 5,
+           "grayscale_enable": True, "threshold_enable": True, "threshold_mode": "fixed", "threshold_lower": 220,
+           "canny_enable": True}
+CONTROLLER = {"speed": 1.0, "twist_law": "reu", "twist_multiplier": 1.0, "sensitivity": 1.0,
+              "accel_limit": 0.0, "decel_limit": 0.0, "drive_on": False}
+ORIGINAL = {
+    "largest_contour": {
+        "preprocessor": GENERIC,
+        "lane_detector": {"dilate_kernel_px": 5, "dilate_iterations": 3, "follow_side": "right",
+                          "search_half_only": True, "offset_top_frac": 180.0 / W, "offset_bottom_frac": 180.0 / W},
+    },
+    "lsrl": {
+        "preprocessor": {"preprocessor_mode": "generic", "crop_top_frac": 0.5, "blur_enable": False,
+                         "threshold_mode": "fixed", "threshold_lower": 200},
+        "lane_detector": {"warp_width_frac": 0.5, "hough_rho_px": 3.0, "hough_threshold": 20, "min_abs_slope": 1.5,
+                          "extension_factor": 1.5, "min_side_points": 10, "angle_law": "reu", "dead_band": 0.15},
+    },
+    "kmeans": {
+        "preprocessor": GENERIC,
+        "lane_detector": {"search_row_frac": 0.5, "band_half_frac": 0.0, "min_lane_gap_frac": 100.0 / W},
+    },
+    "dbscan": {
+        "preprocessor": GENERIC,
+        "lane_detector": {"hough_threshold": 20, "min_line_length_px": 10, "max_line_gap_px": 10, "hough_rho_px": 3.0,
+                          "min_abs_slope": 0.5, "extension_max_length_px": 100, "percent_downsample": 10.0,
+                          "eps_px": 70.0, "min_samples": 3, "min_cluster_points": 10, "canny_enable": False,
+                          "centre_mode": "centroid"},
+    },
+    "deeplsd": {
+        "preprocessor": {"crop_top_frac": 0.55},
+        "lane_detector": {"min_abs_slope": 0.3, "min_length_px": 10.0, "eps_px": 100.0, "min_samples": 2,
+                          "offset_top_frac": 100.0 / W, "offset_bottom_frac": 100.0 / W, "publish_rate_hz": 60.0},
+    },
+}
+
+
+def test_every_algorithm_has_an_reu_preset() -> None:
+    assert sorted(ORIGINAL) == sorted(ALGORITHMS)
+
+
+@pytest.mark.parametrize("algorithm", sorted(ORIGINAL))
+def test_reu_preset_loads_strictly_and_holds_the_original_values(algorithm: str) -> None:
+    preset = load_preset(algorithm, "reu")  # strict: raises PresetError on anything unknown or invalid
+    assert preset_path(algorithm, "reu").endswith("/reu/%s.yaml" % algorithm)
+    wanted = dict(ORIGINAL[algorithm], vehicle_controller=CONTROLLER)
+    for section, values in wanted.items():
+        config = section_class(section, algorithm).from_mapping(preset.get(section, {}), strict=True)
+        for key, value in values.items():
+            got = getattr(config, key)
+            if isinstance(value, float):
+                assert math.isclose(got, value, rel_tol=1e-9), (algorithm, section, key, got, value)
+            else:
+                assert got == value, (algorithm, section, key, got, value)
+
+
+def test_deeplsd_cut_lines_give_ten_over_the_roi() -> None:
+    preset = load_preset("deeplsd", "reu")
+    roi_rows = 480 - int(round(PreprocessConfig.from_mapping(preset["preprocessor"]).crop_top_frac * 480))
+    spacing = section_class("lane_detector", "deeplsd").from_mapping(preset["lane_detector"]).cut_spacing_px
+    assert roi_rows // spacing in (9, 10)  # 10 horizontal cut lines including the bottom row
+
+
+@pytest.mark.parametrize("algorithm", sorted(ORIGINAL))
+def test_every_value_is_commented_with_its_original_name(algorithm: str) -> None:
+    with open(preset_path(algorithm, "reu")) as f:
+        lines = [ln for ln in f if re.match(r"\s+\w+\s*:\s*\S", ln)]
+    assert lines and all("#" in ln for ln in lines), [ln for ln in lines if "#" not in ln]
+
+
+def test_reu_presets_differ_from_ours_where_the_original_did() -> None:
+    ours = VehicleControllerConfig.from_mapping(load_preset("dbscan", "course").get("vehicle_controller", {}))
+    reu = VehicleControllerConfig.from_mapping(load_preset("dbscan", "reu")["vehicle_controller"])
+    assert (ours.twist_law, reu.twist_law) == ("ours", "reu")
+    assert ours.sensitivity != reu.sensitivity
