@@ -18,6 +18,7 @@ ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
 SPEED = cfg_float("lane_following.control.controller:VehicleControllerConfig", "speed", lo_open=True)
 LATENCY_MS = finite_float(0.0, 10000.0)  # ms per frame; beyond 10 s no attempt can stay in its lane
 ATTEMPTS = int_range(1, 100)  # the paper allowed 5
+REDUCE_STEP = finite_float(0.0, 5.0)  # m/s per failed attempt
 
 
 def register(sub: Any) -> None:
@@ -40,7 +41,11 @@ def register(sub: Any) -> None:
     s.add_argument("--lanes", nargs="+", default=["outer", "inner"], choices=["outer", "inner"])
     s.add_argument("--laps", type=positive_int, default=5)
     s.add_argument("--attempts", type=ATTEMPTS, default=5)
+    _reduce_args(s)
     s.add_argument("--course", default="lot_h_replica")
+    s.add_argument("--preset", default=None,
+                   help="preset setting for every algorithm (course, the default; highway; reu = the original REU "
+                        "code's values)")
     s.add_argument("--seed", type=seed_int, default=0)
     s.add_argument("--top-speed-laps", type=positive_int, default=5)
     s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
@@ -72,6 +77,13 @@ def register(sub: Any) -> None:
     d.set_defaults(func=run_demo_cmd)
 
 
+def _reduce_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--reduce-speed", type=REDUCE_STEP, default=0.0, metavar="STEP",
+                   help="re-run a failed attempt STEP m/s slower, down to --min-speed (paper Table I: \"re-run at "
+                        "reduced speed, as necessary\"; default 0 = every attempt at the same speed)")
+    p.add_argument("--min-speed", type=SPEED, default=0.5, help="m/s, the floor of --reduce-speed (default 0.5)")
+
+
 def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algorithm", "-a", required=True, choices=ALGORITHMS)
     p.add_argument("--lane", default=None,
@@ -87,6 +99,7 @@ def _trial_args(p: argparse.ArgumentParser) -> None:
                         "YAML (e.g. from 'lanefollow course from-waypoints')" % ", ".join(BUILTIN_COURSES[2:]))
     p.add_argument("--condition", default="", help="comma-separated condition names (e.g. tree_shadows,sun_glare)")
     p.add_argument("--attempts", type=ATTEMPTS, default=5)
+    _reduce_args(p)
     p.add_argument("--seed", type=seed_int, default=0)
     p.add_argument("--preset", default=None,
                    help="preset: a YAML file, or a setting name (course, highway) = "
@@ -159,7 +172,9 @@ def _run_one(args: Any, lane: Optional[str], laps: int, quiet: bool = False) -> 
     setup = TrialSetup(algorithm=args.algorithm, lane=lane, laps=laps, speed=getattr(args, "speed", None),
                        course=args.course, conditions=_conditions(getattr(args, "condition", "") or ""),
                        attempts=getattr(args, "attempts", 5), seed=getattr(args, "seed", 0),
-                       latency_ms=getattr(args, "latency_ms", None), distance_m=getattr(args, "distance", None))
+                       latency_ms=getattr(args, "latency_ms", None), distance_m=getattr(args, "distance", None),
+                       reduce_speed_step=getattr(args, "reduce_speed", 0.0) or 0.0,
+                       min_speed=getattr(args, "min_speed", 0.5))
     bar = None if quiet else _Bar(100.0, "%s %s lane" % (args.algorithm, lane))
     try:
         return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)), course=course,
@@ -205,12 +220,13 @@ def run_trial_cmd(args: Any) -> int:
 def run_study_cmd(args: Any) -> int:
     from lane_following.evaluation.study import DEFAULT_CONDITIONS, StudyPlan, run_study, write_report
 
-    presets = {a: _preset(a, None) for a in args.algorithms}
+    presets = {a: _preset(a, args.preset) for a in args.algorithms}
     plan = StudyPlan(algorithms=tuple(args.algorithms), lanes=tuple(args.lanes), laps=args.laps,
                      attempts=args.attempts, course=args.course, seed=args.seed,
                      top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
                      conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),
-                     condition_laps=args.condition_laps, courses=_courses(args.courses))
+                     condition_laps=args.condition_laps, courses=_courses(args.courses),
+                     reduce_speed_step=args.reduce_speed, min_speed=args.min_speed)
     if args.no_top_speed:
         plan = replace(plan, top_speeds={})
     elif args.outer_speeds or args.inner_speeds:

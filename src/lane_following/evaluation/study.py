@@ -49,6 +49,8 @@ class StudyPlan:
     courses: Tuple[str, ...] = ()  # the course axis of the adaptability table (condition_laps laps per lane)
     latency_ms: Optional[float] = None
     presets: Dict[str, Dict[str, Any]] = field(default_factory=dict)
+    reduce_speed_step: float = 0.0  # m/s: Table I re-runs a failed attempt this much slower (0 = same speed)
+    min_speed: float = 0.5  # m/s: the floor of those re-runs
 
 
 def _job(args: Tuple[str, TrialSetup, Dict[str, Any]]) -> Tuple[str, TrialSetup, TrialResult]:
@@ -75,7 +77,8 @@ def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
         base = TrialSetup(algorithm=alg, laps=plan.laps, attempts=plan.attempts, course=plan.course,
                           seed=plan.seed, latency_ms=plan.latency_ms)
         for lane in plan.lanes:
-            jobs.append(("table", replace(base, lane=lane), preset))
+            jobs.append(("table", replace(base, lane=lane, reduce_speed_step=plan.reduce_speed_step,
+                                          min_speed=plan.min_speed), preset))
             for v in plan.top_speeds.get(lane, ()):
                 if v > DEFAULT_SPEED[lane] + 1e-9:  # the paper's speed itself is the Table I run
                     jobs.append(("top_speed", replace(base, lane=lane, speed=v, attempts=1, laps=plan.top_speed_laps,
@@ -162,8 +165,9 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
         for lane in plan.lanes:
             ok = dict(top.get(alg, {}).get(lane, {}))
             base = table.get(alg, {}).get(lane)
-            if base is not None:
-                ok[DEFAULT_SPEED[lane]] = bool(base["completed"])
+            if base is not None:  # completed at the paper's speed itself, not at a reduced one
+                ok[DEFAULT_SPEED[lane]] = bool(base["completed"]) and abs(
+                    base.get("final_speed", base["speed"]) - base["speed"]) <= 1e-9
             best = None
             for v in sorted(ok):  # the highest speed of an unbroken run of successes from the paper's speed
                 if ok[v]:
@@ -174,8 +178,10 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
     skipped = {c: why for c, why in ((c, course_lanes(c, plan.seed)[1]) for c in plan.courses) if why}
     return {"table": table, "top_speed": top_speed, "conditions": cond, "courses": courses,
             "courses_skipped": skipped,
-            "top_speed_grid": {lane: list(plan.top_speeds.get(lane, ())) for lane in plan.lanes},
+            "top_speed_grid": {lane: [v for v in plan.top_speeds.get(lane, ())
+                                      if v > DEFAULT_SPEED.get(lane, 0.0) + 1e-9] for lane in plan.lanes},
             "plan": {"algorithms": list(plan.algorithms), "lanes": list(plan.lanes), "laps": plan.laps,
+                     "reduce_speed_step": plan.reduce_speed_step, "min_speed": plan.min_speed,
                      "attempts": plan.attempts, "course": plan.course, "seed": plan.seed,
                      "top_speed_laps": plan.top_speed_laps, "condition_laps": plan.condition_laps,
                      "conditions": list(plan.conditions), "courses": list(plan.courses)}}
@@ -197,13 +203,21 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
     out = ["# lane_following study", "",
            "Lock-step simulation of the paper's experiments on `%s` (seed %d): %d laps per trial, up to %d attempts."
            % (plan["course"], plan["seed"], plan["laps"], plan["attempts"]), ""]
-    out += ["## Table I: attempts needed (ours / paper)", "",
+    reduce = plan.get("reduce_speed_step") or 0.0
+    out += ["## Table I: attempts needed (ours / paper)", ""]
+    if reduce > 0:
+        out += ["A failed attempt was re-run %.2g m/s slower (not below %.2g m/s), as in the paper; a cell names "
+                "the speed that succeeded where it is not the paper's." % (reduce, plan.get("min_speed", 0.5)), ""]
+    out += [
             "| lane | " + " | ".join(algs) + " |", "|---|" + "---|" * len(algs)]
     for lane in lanes:
         cells = []
         for a in algs:
             d = summary["table"].get(a, {}).get(lane)
             ours = "-" if d is None else (str(d["attempts"]) if d["completed"] else "failed (%d)" % d["attempts"])
+            if d is not None and d["completed"] and d.get("final_speed") is not None \
+                    and abs(d["final_speed"] - d["speed"]) > 1e-9:
+                ours += " at %.2g m/s" % d["final_speed"]  # the reduced speed that succeeded
             cells.append("%s / %s" % (ours, PAPER_TABLE_I.get(a, {}).get(lane, "-")))
         out.append("| %s | %s |" % (lane, " | ".join(cells)))
     out += ["", "## Trials at the paper's speeds", "",
@@ -221,14 +235,18 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
                 _fmt(d["mean_abs_cte_m"], 3), _fmt(d["max_abs_cte_m"], 3), _fmt(d["frame_ms_p50"]),
                 _fmt(d["frame_ms_p99"]), _fmt(c.get("speed_std"), 3), _fmt(c.get("yaw_rate_std"), 3),
                 _fmt(c.get("yaw_rate_deriv_rms"), 3), _fmt(c.get("counter_steer_peaks"))))
-    out += ["", "## Top speed completing %d laps (m/s; grid %s)" % (plan["top_speed_laps"], summary["top_speed_grid"]),
-            "", "| algorithm | " + " | ".join(lanes) + " |", "|---|" + "---|" * len(lanes)]
-    for a in algs:
-        out.append("| %s | %s |" % (a, " | ".join(_fmt(summary["top_speed"].get(a, {}).get(lane), 1)
-                                               for lane in lanes)))
-    out.append("")
-    out.append("Paper (K-Means and DBSCAN): %.1f m/s outer, %.1f m/s inner." % (PAPER_TOP_SPEED["outer"],
-                                                                               PAPER_TOP_SPEED["inner"]))
+    if any(summary["top_speed_grid"].get(lane) for lane in lanes):
+        # Only what was measured: without speeds above the paper's, there is no top-speed sweep to report.
+        out += ["", "## Top speed completing %d laps (m/s; grid %s)"
+                % (plan["top_speed_laps"], summary["top_speed_grid"]),
+                "", "| algorithm | " + " | ".join(lanes) + " |", "|---|" + "---|" * len(lanes)]
+        for a in algs:
+            out.append("| %s | %s |" % (a, " | ".join(
+                _fmt(summary["top_speed"].get(a, {}).get(lane), 1) if summary["top_speed_grid"].get(lane) else "-"
+                for lane in lanes)))
+        out.append("")
+        out.append("Paper (K-Means and DBSCAN): %.1f m/s outer, %.1f m/s inner." % (PAPER_TOP_SPEED["outer"],
+                                                                                   PAPER_TOP_SPEED["inner"]))
     if summary["conditions"]:
         conds = plan["conditions"]
         out += ["", "## Adaptability: %d lap(s) completed under each condition" % plan["condition_laps"], "",

@@ -61,6 +61,7 @@ class Attempt:
         frame_ms: per-frame processing time (preprocess + detect) samples, ms.
         status_counts: LaneStatus name -> frames.
         signals: time series for comfort metrics and plots (t, speed, yaw rate, cte; IMU/GPS samples).
+        speed_mps: the set speed of this attempt (m/s; lower than the trial's after ``--reduce-speed``).
     """
 
     seed: int
@@ -81,6 +82,7 @@ class Attempt:
     completion: float = 0.0
     status_counts: Dict[str, int] = field(default_factory=dict)
     signals: Dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
+    speed_mps: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -102,13 +104,18 @@ class TrialResult:
     def final(self) -> Attempt:
         return self.attempt_results[-1]
 
+    @property
+    def final_speed(self) -> float:
+        """The set speed of the last attempt (m/s): the one that succeeded, if any (``speed`` is the first's)."""
+        return self.final.speed_mps or self.speed
+
     def to_dict(self) -> Dict[str, Any]:
         a = self.final
         frame_ms = np.asarray([m for r in self.attempt_results for m in r.frame_ms], float)
         return {
             "algorithm": self.algorithm, "lane": self.lane, "speed": self.speed, "laps": self.laps,
             "course": self.course, "conditions": list(self.conditions),
-            "attempts": self.attempts, "completed": self.completed,
+            "attempts": self.attempts, "completed": self.completed, "final_speed": self.final_speed,
             "laps_completed": a.laps_completed, "lap_times_s": [round(x, 3) for x in a.lap_times_s],
             "mean_lap_time_s": (round(float(np.mean(a.lap_times_s)), 3) if a.lap_times_s else None),
             "end_reason": a.end_reason, "departures": sum(r.departures for r in self.attempt_results),
@@ -117,7 +124,8 @@ class TrialResult:
             "top_speed_mps": round(a.top_speed_mps, 3), "duration_s": round(a.duration_s, 2),
             "frame_ms_p50": _pct(frame_ms, 50), "frame_ms_p99": _pct(frame_ms, 99),
             "status_counts": dict(a.status_counts),
-            "attempt_log": [{"seed": r.seed, "start_s": round(r.start_s, 2), "end_reason": r.end_reason,
+            "attempt_log": [{"seed": r.seed, "speed": r.speed_mps, "start_s": round(r.start_s, 2),
+                             "end_reason": r.end_reason,
                              "end_detail": r.end_detail,
                              "laps_completed": r.laps_completed, "completion": round(r.completion, 4),
                              "duration_s": round(r.duration_s, 2)}
@@ -146,6 +154,10 @@ class TrialSetup:
     distance_m: Optional[float] = None  # m: a short trial, completed after this distance (before the laps)
     time_limit_factor: float = 2.0  # time limit = factor * laps * lap length (open: route left) / speed + 20 s
     record_signals: bool = True
+    # Paper Table I: "in cases where an algorithm failed to complete all five laps, it was re-run at reduced
+    # speed, as necessary": each failed attempt lowers the next one's speed by this much, not below min_speed.
+    reduce_speed_step: float = 0.0  # m/s, 0 = every attempt at the same speed
+    min_speed: float = 0.5  # m/s, the floor of the reduced speed
 
     def lane_speed(self) -> float:
         return float(DEFAULT_SPEED.get(self.lane, OTHER_LANE_SPEED) if self.speed is None else self.speed)
@@ -169,6 +181,10 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
     """
     if setup.laps < 1 or setup.attempts < 1:
         raise TrialError("laps and attempts must be >= 1")
+    if not (math.isfinite(setup.reduce_speed_step) and setup.reduce_speed_step >= 0.0
+            and math.isfinite(setup.min_speed) and setup.min_speed > 0.0):
+        raise TrialError("reduce_speed_step must be >= 0 and min_speed > 0 m/s, got %r, %r"
+                         % (setup.reduce_speed_step, setup.min_speed))
     preset = dict(preset or {})
     speed = setup.lane_speed()
     if not (math.isfinite(speed) and speed > 0):
@@ -194,7 +210,10 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
 
     rng = np.random.default_rng(setup.seed)
     attempts: List[Attempt] = []
+    attempt_speed = speed
     for k in range(setup.attempts):
+        if k > 0 and setup.reduce_speed_step > 0.0:
+            attempt_speed = max(min(setup.min_speed, speed), attempt_speed - setup.reduce_speed_step)
         # Each attempt starts somewhere else on the lane with its own noise: a retry on the real course
         # also started wherever the car was (on an open route, in its first half).
         start_s = 0.0 if k == 0 else float(rng.uniform(0.0, 0.5 * lane_len if is_open else lane_len))
@@ -202,13 +221,14 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
         sim = Simulator(course, lane=setup.lane, conditions=setup.conditions, seed=seed,
                         config=replace(sim_cfg, seed=seed))
         sim.reset(course.start.get(setup.lane, 0.0) + start_s)
+        cfg_k = replace(ctrl_cfg, speed=attempt_speed)
         attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector_factory(),
-                               VehicleControllerCore(replace(ctrl_cfg, drive_on=False)), ctrl_cfg,
-                               lane_len, speed, seed, start_s, progress)
-        attempts.append(attempt)
+                               VehicleControllerCore(replace(cfg_k, drive_on=False)), cfg_k,
+                               lane_len, attempt_speed, seed, start_s, progress)
+        attempts.append(replace(attempt, speed_mps=attempt_speed))
         if attempt.completed:
             break
-    comfort = _comfort(attempts[-1], speed) if setup.record_signals else {}
+    comfort = _comfort(attempts[-1], attempt_speed) if setup.record_signals else {}
     return TrialResult(setup.algorithm, setup.lane, speed, setup.laps, setup.course, tuple(setup.conditions),
                        len(attempts), attempts[-1].completed, tuple(attempts), comfort)
 
@@ -356,6 +376,7 @@ def trial_summary_row(result: TrialResult) -> Dict[str, Any]:
     d = result.to_dict()
     c = d.get("comfort") or {}
     return {"algorithm": d["algorithm"], "lane": d["lane"], "speed": d["speed"], "attempts": d["attempts"],
+            "final_speed": d["final_speed"],
             "completed": d["completed"], "laps": d["laps_completed"], "mean_lap_s": d["mean_lap_time_s"],
             "mean_cte_m": d["mean_abs_cte_m"], "max_cte_m": d["max_abs_cte_m"], "frame_ms_p50": d["frame_ms_p50"],
             "frame_ms_p99": d["frame_ms_p99"], "yaw_rate_std": c.get("yaw_rate_std"),
