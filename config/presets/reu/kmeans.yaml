@@ -14,6 +14,11 @@ lane_detector:
   search_row_frac: 0.5  # pin: the middle row
   band_half_frac: 0.0  # the middle row alone
   min_lane_gap_frac: 0.15625  # minimum_lane_gap 100 px at 640 px width
+  # The original clustered every white pixel of the row: none of our run filters (on Canny edges, which are
+  # 1-2 px wide, min_run_px 8 would drop every line).
+  min_run_px: 1  # no run filter
+  max_run_frac: 1.0  # no run filter
+  max_white_frac: 1.0  # no saturation filter
 vehicle_controller:
   speed: 1.0  # pin: speed 1.0 (0-5)
   sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law (the course preset uses 0.65)
