@@ -217,7 +217,7 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
             ours = "-" if d is None else (str(d["attempts"]) if d["completed"] else "failed (%d)" % d["attempts"])
             if d is not None and d["completed"] and d.get("final_speed") is not None \
                     and abs(d["final_speed"] - d["speed"]) > 1e-9:
-                ours += " at %.2g m/s" % d["final_speed"]  # the reduced speed that succeeded
+                ours += " at %g m/s" % d["final_speed"]  # the reduced speed that succeeded
             cells.append("%s / %s" % (ours, PAPER_TABLE_I.get(a, {}).get(lane, "-")))
         out.append("| %s | %s |" % (lane, " | ".join(cells)))
     out += ["", "## Trials at the paper's speeds", "",
@@ -231,7 +231,7 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
                 continue
             c = d.get("comfort") or {}
             out.append("| %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s | %s |" % (
-                a, lane, _fmt(d["speed"], 1), _fmt(d["completed"]), _fmt(d["mean_lap_time_s"], 1),
+                a, lane, _fmt(d.get("final_speed", d["speed"]), 2), _fmt(d["completed"]), _fmt(d["mean_lap_time_s"], 1),
                 _fmt(d["mean_abs_cte_m"], 3), _fmt(d["max_abs_cte_m"], 3), _fmt(d["frame_ms_p50"]),
                 _fmt(d["frame_ms_p99"]), _fmt(c.get("speed_std"), 3), _fmt(c.get("yaw_rate_std"), 3),
                 _fmt(c.get("yaw_rate_deriv_rms"), 3), _fmt(c.get("counter_steer_peaks"))))
