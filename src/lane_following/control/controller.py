@@ -115,6 +115,7 @@ from lane_following.control.law import (
     twist_fields,
     ulc_cmd_fields,
 )
+from lane_following.control.geometric import STEERING_LAWS, geometric_road_wheel_angle
 from lane_following.control.reu import reu_twist_yaw_rate
 from lane_following.lane import LaneStatus
 from lane_following.params import ConfigBase, ConfigError, cfg_field
@@ -252,8 +253,16 @@ class VehicleControllerConfig(ConfigBase):
     estop_required: bool = cfg_field(False)
     estop_latch: bool = cfg_field(True)
     fault_latch: bool = cfg_field(True)
+    # steering_law (issue 12: geometric steering on the lane model; control/geometric.py)
+    steering_law: str = cfg_field("paper")
+    lookahead_time_s: float = cfg_field(1.5, 0.0, 10.0)  # s
+    lookahead_min_m: float = cfg_field(3.5, 0.5, 50.0)  # m
+    lookahead_max_m: float = cfg_field(8.0, 0.5, 50.0)  # m
+    curvature_k_offset: float = cfg_field(0.3, 0.0, 5.0)  # 1/m^2
+    curvature_k_heading: float = cfg_field(1.2, 0.0, 10.0)  # 1/m
 
     def check(self) -> None:
+        self._check_steering_law()
         if self.mode not in MODES:
             raise ConfigError("VehicleControllerConfig.mode must be one of %s, got %r" % (", ".join(MODES), self.mode))
         if self.twist_law not in TWIST_LAWS:
@@ -264,6 +273,11 @@ class VehicleControllerConfig(ConfigBase):
                               % (self.speed, self.speed_limit))
         if self.estop_required and self.estop_timeout <= 0.0:
             raise ConfigError("VehicleControllerConfig.estop_required needs estop_timeout > 0 s")
+
+    def _check_steering_law(self) -> None:
+        if self.steering_law not in STEERING_LAWS:
+            raise ConfigError("VehicleControllerConfig.steering_law must be one of %s, got %r"
+                              % (", ".join(STEERING_LAWS), self.steering_law))
 
     @property
     def max_road_wheel_angle_rad(self) -> float:
@@ -640,7 +654,8 @@ class VehicleControllerCore:
             return self._internal_error(now, exc)
 
     def on_lane_center(self, estimate: Any, stamp: float, now: float, stale: bool = False,
-                       midx: Optional[float] = None, line_count: Optional[int] = None) -> Command:
+                       midx: Optional[float] = None, line_count: Optional[int] = None,
+                       model: Any = None) -> Command:
         """A new lane-centre estimate: returns the command to send at once.
 
         Args:
@@ -653,6 +668,8 @@ class VehicleControllerCore:
             stale: the detector flagged the estimate stale (``LaneCenter.stale``).
             midx: the message's image centre x (px), checked against ``width / 2``.
             line_count: the message's ``line_count``, checked against the lines and the status.
+            model: the frame's :class:`~lane_following.lane_model.LaneModel` (``lane/model``, same stamp);
+                the geometric ``steering_law`` steers on it, and a frame without a valid one is blind.
 
         Returns:
             the command; never raises (an exception gives INTERNAL_ERROR, speed 0).
@@ -667,7 +684,7 @@ class VehicleControllerCore:
                 _require(ahead <= self._config.stale_timeout, InputFault.STAMP_FUTURE,
                          "lane centre stamped %.3f s in the future (more than stale_timeout %.3f s): clocks "
                          "disagree; the estimate is ignored" % (ahead, self._config.stale_timeout))
-                status, target, good = self._parse(estimate, midx, line_count)
+                status, target, good = self._parse(estimate, midx, line_count, model)
             except _Rejected as exc:
                 self._have_input = True
                 self._input_error = (exc.fault, "%s: %s" % (exc.fault.value, exc))
@@ -717,8 +734,8 @@ class VehicleControllerCore:
 
     # ------------------------------------------------------------------ internals
 
-    def _parse(self, estimate: Any, midx: Optional[float],
-               line_count: Optional[int]) -> Tuple[LaneStatus, Optional[float], bool]:
+    def _parse(self, estimate: Any, midx: Optional[float], line_count: Optional[int],
+               model: Any = None) -> Tuple[LaneStatus, Optional[float], bool]:
         """Check an estimate; return its status, its (unclamped) road-wheel target (None if none) and
         whether it is a good frame.
 
@@ -782,7 +799,25 @@ class VehicleControllerCore:
             raise _Rejected(InputFault.NOT_FINITE, str(exc)) from None
         self._image_size = size
         self._parsed_xy = ((cx - centre) / centre, (h - cy) / h)
+        if cfg.steering_law != "paper":
+            geometric = self._geometric_target(model)
+            if geometric is None:
+                return status, None, False  # no metric lane for this frame: blind
+            angle = geometric
         return status, angle, float(confidence) >= cfg.min_confidence
+
+    def _geometric_target(self, model: Any) -> Optional[float]:
+        """The road-wheel target (rad) of the geometric ``steering_law`` on ``model``; None without a valid one."""
+        cfg = self._config
+        if model is None or not getattr(model, "valid", False):
+            return None
+        try:
+            return geometric_road_wheel_angle(model, cfg.steering_law, min(cfg.speed, cfg.speed_limit),
+                                              cfg.wheelbase, cfg.lookahead_time_s, cfg.lookahead_min_m,
+                                              cfg.lookahead_max_m, cfg.curvature_k_offset,
+                                              cfg.curvature_k_heading)
+        except ControlInputError:
+            return None
 
     @staticmethod
     def _check_lines(lines: Any) -> int:
