@@ -81,7 +81,8 @@ if [ "$(cat "$STAMP_DIR/build.sha256" 2>/dev/null || true)" != "$build_hash" ] |
   (
     export PATH="$VENV/bin:$PATH"
     cd "$WS"
-    catkin_make -DPYTHON_EXECUTABLE="$VENV/bin/python" -DCMAKE_BUILD_TYPE=Release > "$WS/catkin_make.log" 2>&1 \
+    # --force-cmake: the msg/ and cfg/ globs are evaluated at configure time, so a new .msg needs a cmake run.
+    catkin_make --force-cmake -DPYTHON_EXECUTABLE="$VENV/bin/python" -DCMAKE_BUILD_TYPE=Release > "$WS/catkin_make.log" 2>&1 \
       || { tail -40 "$WS/catkin_make.log" >&2; exit 1; }
   )
   echo "$build_hash" > "$STAMP_DIR/build.sha256"

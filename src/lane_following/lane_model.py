@@ -32,13 +32,13 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, replace
-from typing import List, Optional, Sequence, Tuple
+from typing import Any, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from lane_following.geometry import CameraGeometry
+from lane_following.geometry import CameraGeometry, CameraGeometryConfig
 from lane_following.lane import LaneEstimate, LaneStatus
-from lane_following.params import ConfigBase, cfg_field
+from lane_following.params import ConfigBase, ConfigError, cfg_field, unknown_key_message
 
 _STATE = 4  # d, psi, kappa, w
 _SAMPLES_PER_LINE = 6  # ground points taken along each line segment
@@ -539,3 +539,17 @@ class LaneModelEstimator:
         if not abs(cx - 0.5 * estimate.width) <= estimate.width:  # beyond what the controller accepts
             return None, cy
         return cx, cy
+
+
+def lane_model_configs(values: Optional[Mapping[str, Any]] = None) -> Tuple[CameraGeometryConfig, LaneModelConfig]:
+    """Both dataclasses of ``cfg/LaneModel.cfg`` from one mapping (a preset's ``lane_detector.lane_model``).
+
+    Raises:
+        ConfigError: an unknown key (with a did-you-mean), a bad value or combination.
+    """
+    values = dict(values or {})
+    known = CameraGeometryConfig.field_names() + LaneModelConfig.field_names()
+    unknown = sorted(str(k) for k in values if k not in known)
+    if unknown:
+        raise ConfigError(unknown_key_message(unknown[0], known, "LaneModel"))
+    return CameraGeometryConfig.from_mapping(values), LaneModelConfig.from_mapping(values)

@@ -4,6 +4,7 @@ A preset holds *overrides* of the cfg defaults, one section per node, named afte
 
     preprocessor:        # cfg/Preprocessor.cfg
     lane_detector:       # the algorithm's cfg: cfg/Dbscan.cfg for dbscan, cfg/KMeans.cfg for kmeans, ...
+      lane_model:        # cfg/LaneModel.cfg (camera geometry, lane model, tracker), served on ~lane_model
     vehicle_controller:  # cfg/VehicleController.cfg
     simulator:           # cfg/Simulator.cfg
     camera:              # cfg/Camera.cfg
@@ -43,6 +44,11 @@ _SECTION_CLASSES = {
     "simulator": ("lane_following.sim.world", "SimulatorConfig"),
     "camera": ("lane_following.capture", "CameraConfig"),
 }
+
+
+#: The mapping inside the ``lane_detector`` section holding ``cfg/LaneModel.cfg`` (camera geometry, lane model,
+#: tracker): the lane detector node serves that cfg on ``~lane_model``, where a launch file loads it.
+LANE_MODEL_KEY = "lane_model"
 
 
 class PresetError(ConfigError):
@@ -126,6 +132,11 @@ def validate_section(section: str, values: Any, algorithm: Optional[str] = None,
     if not isinstance(values, Mapping):
         raise PresetError("%s: section %s must map parameter names to values, got %r" % (source, section, values))
     cls = section_class(section, algorithm)
+    if section == "lane_detector" and LANE_MODEL_KEY in values:
+        lane_model = _validate_lane_model(values[LANE_MODEL_KEY], source)
+        out = validate_section(section, {k: v for k, v in values.items() if k != LANE_MODEL_KEY}, algorithm, source)
+        out[LANE_MODEL_KEY] = lane_model
+        return out
     try:
         cls.from_mapping(values, strict=True)
     except ConfigError as exc:
@@ -135,6 +146,26 @@ def validate_section(section: str, values: Any, algorithm: Optional[str] = None,
     except (TypeError, ValueError) as exc:  # a dataclass check that raised something else
         raise PresetError("%s: section %s: %s" % (source, section, exc)) from None
     return {str(k): v for k, v in values.items()}
+
+
+def _validate_lane_model(values: Any, source: str) -> Dict[str, Any]:
+    if values is None:
+        values = {}
+    if not isinstance(values, Mapping):
+        raise PresetError("%s: section lane_detector: %s must map parameter names to values, got %r"
+                          % (source, LANE_MODEL_KEY, values))
+    from lane_following.lane_model import lane_model_configs
+
+    try:
+        lane_model_configs(values)
+    except (ConfigError, TypeError, ValueError) as exc:
+        raise PresetError("%s: section lane_detector: %s: %s" % (source, LANE_MODEL_KEY, exc)) from None
+    return {str(k): v for k, v in values.items()}
+
+
+def lane_model_values(preset: Mapping[str, Mapping[str, Any]]) -> Dict[str, Any]:
+    """The ``cfg/LaneModel.cfg`` values of a loaded preset (``lane_detector.lane_model``; empty if absent)."""
+    return dict((preset.get("lane_detector") or {}).get(LANE_MODEL_KEY) or {})
 
 
 def section_class(section: str, algorithm: Optional[str] = None) -> Type[ConfigBase]:
@@ -155,8 +186,12 @@ def section_class(section: str, algorithm: Optional[str] = None) -> Type[ConfigB
 
 def section_config(preset: Mapping[str, Mapping[str, Any]], section: str, algorithm: Optional[str] = None,
                    **changes: Any) -> Any:
-    """The validated config of one section of a loaded preset (cfg defaults where absent), with ``changes``."""
+    """The validated config of one section of a loaded preset (cfg defaults where absent), with ``changes``
+    (the ``lane_detector`` section's ``lane_model`` mapping is not part of the algorithm's config: see
+    :func:`lane_model_values`)."""
     values = dict(preset.get(section) or {})
+    if section == "lane_detector":
+        values.pop(LANE_MODEL_KEY, None)
     values.update(changes)
     return section_class(section, algorithm).from_mapping(values, strict=True)
 

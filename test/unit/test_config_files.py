@@ -23,8 +23,10 @@ import pytest
 
 from conftest import REPO
 from lane_following.detectors import ALGORITHMS
+from lane_following.lane_model import lane_model_configs
 from lane_following.params import ConfigError, load_cfg_spec
 from lane_following.presets import (
+    LANE_MODEL_KEY,
     SECTIONS,
     PresetError,
     load_preset,
@@ -55,7 +57,7 @@ def _kind(path: Path) -> Tuple[str, str]:
 
 
 def test_config_has_presets() -> None:
-    assert len(CONFIG_YAMLS) >= 10 and settings() == ["course", "highway", "reu"]
+    assert len(CONFIG_YAMLS) >= 10 and settings() == ["beyond", "course", "highway", "reu"]
 
 
 @pytest.mark.parametrize("path", CONFIG_YAMLS, ids=lambda p: str(p.relative_to(CONFIG)))
@@ -64,12 +66,15 @@ def test_every_yaml_under_config_loads_strictly(path: Path) -> None:
     if kind == "preset":
         preset = load_preset(name, str(path))
         for section in preset:
-            section_class(section, name).from_mapping(preset[section], strict=True)
+            values = {k: v for k, v in preset[section].items() if k != LANE_MODEL_KEY}
+            section_class(section, name).from_mapping(values, strict=True)
+            if LANE_MODEL_KEY in preset[section]:
+                lane_model_configs(preset[section][LANE_MODEL_KEY])
     else:
         validate_section(name, read_yaml(str(path)), source=str(path))
 
 
-@pytest.mark.parametrize("setting", ["course", "highway"])
+@pytest.mark.parametrize("setting", ["beyond", "course", "highway"])
 def test_every_setting_has_every_algorithm(setting: str) -> None:
     for algorithm in ALGORITHMS:
         assert Path(preset_path(algorithm, setting)) == CONFIG / "presets" / setting / ("%s.yaml" % algorithm)
@@ -84,8 +89,13 @@ def test_no_value_restates_its_cfg_default(path: Path) -> None:
     lines = path.read_text().splitlines()
     for section, values in sections.items():
         default = section_class(section, name if kind == "preset" else None)()
-        for key, value in (values or {}).items():
-            if getattr(default, key) != value:
+        items = [(default, key, value) for key, value in (values or {}).items() if key != LANE_MODEL_KEY]
+        if section == "lane_detector":  # the nested cfg/LaneModel.cfg mapping
+            geo, lm = lane_model_configs({})
+            items += [(geo if hasattr(geo, k) else lm, k, v)
+                      for k, v in ((values or {}).get(LANE_MODEL_KEY) or {}).items()]
+        for obj, key, value in items:
+            if getattr(obj, key) != value:
                 continue
             pinned = [ln for ln in lines if re.match(r"\s*%s\s*:" % re.escape(key), ln) and "# pin" in ln]
             assert pinned, "%s: %s.%s = %r restates the cfg default (remove it, or mark it '# pin: why')" % (
@@ -351,3 +361,20 @@ def test_launch_node_params_are_cfg_names_in_range(launch: str, node_type: str, 
     section, own = _BRIDGED[node_type]
     cfg_values = {k: v for k, v in values.items() if k not in own}
     validate_section(section, cfg_values, algorithm, source="%s <node type=%s>" % (launch, node_type))
+
+
+def test_beyond_presets_turn_on_the_tracker_and_pure_pursuit() -> None:
+    for algorithm in ALGORITHMS:
+        preset = load_preset(algorithm, "beyond")
+        assert preset["lane_detector"][LANE_MODEL_KEY] == {"tracker": True}
+        assert preset["vehicle_controller"]["steering_law"] == "pure_pursuit"
+
+
+def test_lane_model_mapping_is_checked_strictly(tmp_path: Path) -> None:
+    p = tmp_path / "p.yaml"
+    p.write_text("lane_detector:\n  lane_model:\n    trackr: true\n")
+    with pytest.raises(PresetError, match="lane_model.*trackr.*did you mean 'tracker'"):
+        load_preset("dbscan", str(p))
+    p.write_text("lane_detector:\n  lane_model:\n    gate_sigma: 0.1\n")
+    with pytest.raises(PresetError, match="gate_sigma"):
+        load_preset("dbscan", str(p))

@@ -81,3 +81,10 @@ def test_lane_center_status_constants_equal_lane_status() -> None:
 def test_constant_parser_reads_every_constant_line() -> None:
     # Guards the parser itself: SteeringCmd declares exactly these five constants.
     assert set(msg_constants("SteeringCmd")) == {"CMD_ANGLE", "CMD_TORQUE", "ANGLE_MAX", "VELOCITY_MAX", "TORQUE_MAX"}
+
+
+def test_lane_model_status_constants_equal_lane_model_status() -> None:
+    from lane_following.lane_model import LaneModelStatus
+
+    c = msg_constants("LaneModel")
+    assert {name: int(v) for name, v in c.items()} == {s.name: int(s) for s in LaneModelStatus}

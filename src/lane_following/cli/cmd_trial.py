@@ -10,6 +10,7 @@ from dataclasses import replace
 from typing import Any, Dict, List, Optional
 
 from lane_following.cli.argtypes import cfg_float, finite_float, int_range, positive_int, seed_int
+from lane_following.control.geometric import STEERING_LAWS
 from lane_following.evaluation.trial import DEFAULT_SPEED, TrialSetup, run_trial, trial_summary_row
 from lane_following.sim.world import BUILTIN_COURSES
 
@@ -107,6 +108,12 @@ def _trial_args(p: argparse.ArgumentParser) -> None:
                         "an unknown key is an error")
     p.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
+    p.add_argument("--tracker", dest="tracker", action="store_true", default=None,
+                   help="track the lane (cfg/LaneModel.cfg tracker: true; default: as the preset says)")
+    p.add_argument("--no-tracker", dest="tracker", action="store_false", help="each frame on its own")
+    p.add_argument("--steering-law", default=None, choices=STEERING_LAWS,
+                   help="vehicle_controller steering_law (default: as the preset says; paper in every shipped "
+                        "course preset, pure_pursuit in the beyond presets)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -174,7 +181,8 @@ def _run_one(args: Any, lane: Optional[str], laps: int, quiet: bool = False) -> 
                        attempts=getattr(args, "attempts", 5), seed=getattr(args, "seed", 0),
                        latency_ms=getattr(args, "latency_ms", None), distance_m=getattr(args, "distance", None),
                        reduce_speed_step=getattr(args, "reduce_speed", 0.0) or 0.0,
-                       min_speed=getattr(args, "min_speed", 0.5))
+                       min_speed=getattr(args, "min_speed", 0.5),
+                       tracker=getattr(args, "tracker", None), steering_law=getattr(args, "steering_law", None))
     bar = None if quiet else _Bar(100.0, "%s %s lane" % (args.algorithm, lane))
     try:
         return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)), course=course,

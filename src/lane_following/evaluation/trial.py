@@ -32,7 +32,9 @@ from lane_following.evaluation.attempt import (
     TruthSample,
     time_limit_s,
 )
-from lane_following.preprocess import PreprocessConfig, Preprocessor
+from lane_following.geometry import CameraGeometry
+from lane_following.lane_model import LaneModelEstimator, lane_model_configs
+from lane_following.preprocess import PreprocessConfig, Preprocessor, roi_bounds
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
 
 DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
@@ -81,6 +83,7 @@ class Attempt:
     distance_m: float = 0.0
     completion: float = 0.0
     status_counts: Dict[str, int] = field(default_factory=dict)
+    model_counts: Dict[str, int] = field(default_factory=dict)
     signals: Dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
     speed_mps: float = 0.0
 
@@ -123,7 +126,7 @@ class TrialResult:
             "mean_abs_cte_m": round(a.mean_abs_cte_m, 4), "max_abs_cte_m": round(a.max_abs_cte_m, 4),
             "top_speed_mps": round(a.top_speed_mps, 3), "duration_s": round(a.duration_s, 2),
             "frame_ms_p50": _pct(frame_ms, 50), "frame_ms_p99": _pct(frame_ms, 99),
-            "status_counts": dict(a.status_counts),
+            "status_counts": dict(a.status_counts), "lane_model_counts": dict(a.model_counts),
             "attempt_log": [{"seed": r.seed, "speed": r.speed_mps, "start_s": round(r.start_s, 2),
                              "end_reason": r.end_reason,
                              "end_detail": r.end_detail,
@@ -158,6 +161,8 @@ class TrialSetup:
     # speed, as necessary": each failed attempt lowers the next one's speed by this much, not below min_speed.
     reduce_speed_step: float = 0.0  # m/s, 0 = every attempt at the same speed
     min_speed: float = 0.5  # m/s, the floor of the reduced speed
+    tracker: Optional[bool] = None  # None = the preset's lane_detector.lane_model.tracker (cfg default false)
+    steering_law: Optional[str] = None  # None = the preset's vehicle_controller.steering_law (default paper)
 
     def lane_speed(self) -> float:
         return float(DEFAULT_SPEED.get(self.lane, OTHER_LANE_SPEED) if self.speed is None else self.speed)
@@ -200,10 +205,16 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
     is_open = not course.lanes[setup.lane].closed
     pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}), strict=True)
     ctrl_values = dict(preset.get("vehicle_controller", {}))
+    if setup.steering_law is not None:
+        ctrl_values["steering_law"] = setup.steering_law
+    lm_values = dict((preset.get("lane_detector") or {}).get("lane_model") or {})
+    if setup.tracker is not None:
+        lm_values["tracker"] = bool(setup.tracker)
+    geo_cfg, lm_cfg = lane_model_configs(lm_values)
     ctrl_values.update(drive_on=True, speed=speed, speed_limit=max(speed, float(ctrl_values.get("speed_limit", 0.0))))
     ctrl_cfg = VehicleControllerConfig.from_mapping(ctrl_values, strict=True)
     if detector_factory is None:
-        det_values = preset.get("lane_detector", {})
+        det_values = {k: v for k, v in (preset.get("lane_detector") or {}).items() if k != "lane_model"}
 
         def detector_factory() -> LaneDetector:
             return create(setup.algorithm, det_values)
@@ -221,10 +232,16 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
         sim = Simulator(course, lane=setup.lane, conditions=setup.conditions, seed=seed,
                         config=replace(sim_cfg, seed=seed))
         sim.reset(course.start.get(setup.lane, 0.0) + start_s)
+        # The lane detector node's geometry: the cfg's mounting, the intrinsics of the simulator's camera_info.
+        geometry = geo_cfg.geometry(geo_cfg.robot_file_values())
+        if geo_cfg.use_camera_info:
+            info = sim.camera_info()
+            geometry = geometry.with_camera_info(info["K"], info["width"], info["height"])
         cfg_k = replace(ctrl_cfg, speed=attempt_speed)
         attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector_factory(),
                                VehicleControllerCore(replace(cfg_k, drive_on=False)), cfg_k,
-                               lane_len, attempt_speed, seed, start_s, progress)
+                               lane_len, attempt_speed, seed, start_s, progress,
+                               LaneModelEstimator(lm_cfg), geometry, pre_cfg)
         attempts.append(replace(attempt, speed_mps=attempt_speed))
         if attempt.completed:
             break
@@ -252,7 +269,8 @@ def _apply(sim: Simulator, cmd: Any) -> None:
 def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: LaneDetector,
                  ctrl: VehicleControllerCore, ctrl_cfg: VehicleControllerConfig, lane_len: float,
                  speed: float, seed: int, start_s: float,
-                 progress: Optional[Callable[[float], None]]) -> Attempt:
+                 progress: Optional[Callable[[float], None]], lane_model: LaneModelEstimator,
+                 geometry: CameraGeometry, pre_cfg: PreprocessConfig) -> Attempt:
     for ev in ctrl.set_config(ctrl_cfg):  # drive_on: false -> true, as from rqt_reconfigure
         if ev is Event.ENABLE:
             sim.enable()
@@ -264,7 +282,9 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
         time_limit_s(setup.laps, lane_len, speed, setup.time_limit_factor)
     judge = AttemptJudge(setup.laps, limit,
                          startup_timeout=LOCKSTEP_STARTUP_TIMEOUT_S, route_end_m=route_end, distance_m=setup.distance_m)
-    pending: List[Tuple[float, float, LaneEstimate]] = []  # (arrival time, capture stamp, estimate)
+    pending: List[Tuple[float, float, LaneEstimate, Any]] = []  # (arrival, capture stamp, estimate, lane model)
+    odo = None  # type: Optional[Tuple[float, float]]  # odometer (m) and yaw (rad) at the previous frame
+    model_counts: Dict[str, int] = {}
     frame_ms: List[float] = []
     status_counts: Dict[str, int] = {}
     rec_t: List[float] = []
@@ -293,17 +313,26 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
             t0 = time.perf_counter()
             det_input = pre.crop_gray(frame) if det.INPUT == "gray" else pre.process(frame).image
             est = det.detect(det_input).estimate
+            # The lane model (and, with the tracker, the lane centre the controller sees), moved on by the
+            # odometry since the previous frame, as the lane detector node does.
+            now_odo = (sim.truth.distance, sim.truth.yaw)
+            ds, dyaw = (0.0, 0.0) if odo is None else (
+                now_odo[0] - odo[0], (now_odo[1] - odo[1] + math.pi) % (2.0 * math.pi) - math.pi)
+            odo = now_odo
+            x0, y0, _, _ = roi_bounds(frame.shape[0], frame.shape[1], pre_cfg)
+            model, est = lane_model.process(est, geometry, (float(x0), float(y0)), ds, dyaw)
+            model_counts[model.status.name] = model_counts.get(model.status.name, 0) + 1
             ms = (time.perf_counter() - t0) * 1000.0
             frame_ms.append(ms)
             status_counts[est.status.name] = status_counts.get(est.status.name, 0) + 1
             lat = (ms if setup.latency_ms is None else setup.latency_ms) / 1000.0
-            pending.append((t + lat, t, est))
+            pending.append((t + lat, t, est, model))
             busy_until = t + lat
         elif frame is not None:
             dropped += 1
         while pending and pending[0][0] <= t + 1e-9:
-            _, stamp, est = pending.pop(0)
-            _apply(sim, ctrl.on_lane_center(est, stamp=stamp, now=t))
+            _, stamp, est, model = pending.pop(0)
+            _apply(sim, ctrl.on_lane_center(est, stamp=stamp, now=t, model=model))
         if t >= next_timer - 1e-9:
             cmd = ctrl.on_timer(t)
             if cmd is not None:
@@ -353,6 +382,7 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
                    max_abs_cte_m=float(truth.max_abs_cte), departures=int(truth.departures),
                    top_speed_mps=float(top_speed), frame_ms=tuple(frame_ms),
                    status_counts=dict(status_counts, DROPPED=dropped) if dropped else status_counts,
+                   model_counts=model_counts,
                    signals=signals)
 
 

@@ -2,6 +2,9 @@
 
 Subscribes:
     lane/center (lane_following/LaneCenter)
+    lane/model (lane_following/LaneModel): the metric lane estimate of the same frame (same stamp), which the
+        geometric steering laws (``steering_law`` pure_pursuit / curvature) steer on; the lane detector
+        publishes it just before its lane/center.
     ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``); with
         ``estop_timeout`` > 0 its publisher must repeat its state: silence stops the car until re-arm.
     vehicle/dbw_enabled (std_msgs/Bool, latched by the DBW): confirms an enable (until then it is re-sent);
@@ -31,6 +34,7 @@ this node only converts messages and logs each new reason once.
 """
 from __future__ import annotations
 
+import collections
 import importlib
 import json
 import threading
@@ -51,8 +55,11 @@ from lane_following.control.controller import (
     VehicleControllerCore,
 )
 from lane_following.msg import LaneCenter
+from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, safe_timer, stamp_to_sec
-from lane_following.ros.lane_msgs import msg_to_estimate
+from lane_following.ros.lane_msgs import msg_to_estimate, msg_to_model
+
+MODELS_KEPT = 8  # lane/model messages kept to pair with the lane/center of the same stamp
 
 STATUS_PERIOD = 0.5  # s: between two ~status messages when nothing changes
 
@@ -87,6 +94,8 @@ class VehicleControllerNode:
         self._enable_state: Optional[EnableState] = None
         self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config,
                                         node_params=("use_dataspeed_msgs",))
+        self._models: "collections.OrderedDict[Any, Any]" = collections.OrderedDict()  # stamp -> LaneModel
+        rospy.Subscriber("lane/model", LaneModelMsg, self._on_model, queue_size=MODELS_KEPT)
         rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
         rospy.Subscriber("~estop", Bool, self._on_estop, queue_size=1)
         rospy.Subscriber("vehicle/dbw_enabled", Bool, self._on_dbw_enabled, queue_size=1)
@@ -116,6 +125,16 @@ class VehicleControllerNode:
         self._last_time = now
         return now
 
+    def _on_model(self, msg: LaneModelMsg) -> None:
+        try:
+            model = msg_to_model(msg)
+        except ValueError:
+            model = None  # an unknown status: the frame is blind for a geometric law
+        with self._lock:
+            self._models[(msg.header.stamp.secs, msg.header.stamp.nsecs)] = model
+            while len(self._models) > MODELS_KEPT:
+                self._models.popitem(last=False)
+
     def _on_lane(self, msg: LaneCenter) -> None:
         with self._lock:
             if self.core is None:
@@ -125,8 +144,9 @@ class VehicleControllerNode:
                 est: Any = msg_to_estimate(msg)
             except ValueError:
                 est = msg  # the core names what is wrong with it (INVALID_INPUT, speed 0; logged once)
+            model = self._models.get((msg.header.stamp.secs, msg.header.stamp.nsecs))
             self._send(self.core.on_lane_center(est, stamp_to_sec(msg.header.stamp), now, stale=bool(msg.stale),
-                                                midx=msg.midx, line_count=msg.line_count))
+                                                midx=msg.midx, line_count=msg.line_count, model=model))
 
     def _on_estop(self, msg: Bool) -> None:
         with self._lock:

@@ -5,12 +5,20 @@ Subscribes:
         (largest_contour, lsrl, kmeans, dbscan).
     lane/roi_gray (sensor_msgs/Image, mono8): for detectors with INPUT == "gray" (deeplsd), which must see
         texture: the preprocessor's ROI in grayscale, same pixel frame as lane/preprocessed.
+    camera_info (sensor_msgs/CameraInfo): the intrinsics of the lane model's camera geometry (with
+        ``~lane_model/use_camera_info``; until one arrives, or without it, the cfg's values).
+    odom (nav_msgs/Odometry): speed and yaw rate that move the lane tracker between frames (without it
+        the tracker predicts no motion and declares no loss by distance).
 Publishes:
-    lane/center (lane_following/LaneCenter): header copied from the frame.
+    lane/center (lane_following/LaneCenter): header copied from the frame; with ``~lane_model/tracker`` the
+        tracker's view (HELD at the tracked centre with decaying confidence while blind, NO_LINES once lost).
+    lane/model (lane_following/LaneModel): the metric lane estimate, same header, for every lane/center.
     lane/debug (sensor_msgs/Image, bgr8): lines, clusters, fits and target; only while subscribed.
 Parameters:
     ~algorithm (str): largest_contour | lsrl | kmeans | dbscan | deeplsd (fixed at start).
     the algorithm's own cfg (cfg/<Algorithm>.cfg) through dynamic_reconfigure on this node.
+    ~lane_model/...: cfg/LaneModel.cfg (camera geometry, lane model, tracker) through dynamic_reconfigure
+        on ``/lane_detector/lane_model``.
 
 Synchronous detectors run in the subscriber callback (queue_size=1: always the newest frame, never a
 re-processed old one).  Asynchronous detectors (class attribute ASYNC, e.g. deeplsd at ~0.1 s a frame)
@@ -25,13 +33,18 @@ import threading
 from typing import Any, Optional, Tuple
 
 import rospy
-from sensor_msgs.msg import Image
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import CameraInfo, Image
 
+from lane_following.cfg import LaneModelConfig as LaneModelCfgType
 from lane_following.detectors import ALGORITHMS, LaneEstimate, detector_class
+from lane_following.geometry import CameraGeometry, CameraGeometryConfig, GeometryError, roi_origin
 from lane_following.imgmsg import ImageFormatError, image_to_mono8
+from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator
 from lane_following.msg import LaneCenter
+from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg, safe_timer, stamp_to_sec
-from lane_following.ros.lane_msgs import estimate_to_msg
+from lane_following.ros.lane_msgs import estimate_to_msg, model_to_msg
 
 
 class LaneDetectorNode:
@@ -44,14 +57,27 @@ class LaneDetectorNode:
         self.detector = cls()
         self.is_async = bool(getattr(cls, "ASYNC", False))
         self.pub = rospy.Publisher("lane/center", LaneCenter, queue_size=1)
+        self.pub_model = rospy.Publisher("lane/model", LaneModelMsg, queue_size=1)
+        self.lane_model = LaneModelEstimator()
+        self._geo_cfg = CameraGeometryConfig()
+        self._robot_values: Optional[dict] = None
+        self._camera_info: Optional[Tuple[Any, int, int]] = None  # (K, width, height)
+        self.geometry = self._geo_cfg.geometry()
+        self._odo = [0.0, 0.0, None]  # distance (m) and yaw (rad) integrated from odom, last odom stamp (s)
+        self._odo_at_frame: Optional[Tuple[float, float]] = None
         self.pub_debug = rospy.Publisher("lane/debug", Image, queue_size=1)
         self.dropped = 0
         self._lock = threading.Lock()
         self._newest: Optional[Tuple[Any, Any]] = None  # (header, gray) waiting for the async worker
-        self._latest: Optional[Tuple[Any, LaneEstimate]] = None  # (header, estimate) of the async worker
+        self._latest: Optional[Tuple[Any, LaneEstimate, LaneModel]] = None  # (header, estimate, model), async
         self._wake = threading.Event()
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
-        self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config, node_params=("algorithm",))
+        self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config,
+                                        node_params=("algorithm", "lane_model"))
+        self.lane_model_bridge = ReconfigureBridge(LaneModelCfgType, [CameraGeometryConfig, LaneModelConfig],
+                                                   self._on_lane_model_config, namespace="lane_model")
+        rospy.Subscriber("camera_info", CameraInfo, self._on_camera_info, queue_size=1)
+        rospy.Subscriber("odom", Odometry, self._on_odom, queue_size=10)
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
         if hasattr(self.detector, "warmup"):
             self.detector.warmup()  # load the model and run it once before the first real frame
@@ -69,6 +95,59 @@ class LaneDetectorNode:
             # A ValueError (e.g. a weights file that does not load) makes the bridge keep the old values.
             self.detector.configure(config)
 
+    def _on_lane_model_config(self, configs: Any, level: int) -> None:
+        geo_cfg, lm_cfg = configs
+        robot = geo_cfg.robot_file_values()  # a GeometryError (ValueError) keeps the previous values
+        if geo_cfg.robot_file and robot is None:
+            rospy.logwarn("lane_detector: robot_file %s does not exist; using the cfg's camera geometry",
+                          geo_cfg.robot_file)
+        with self._lock:
+            self._geo_cfg, self._robot_values = geo_cfg, robot
+            self.geometry = self._make_geometry()
+            self.lane_model.configure(lm_cfg)
+
+    def _make_geometry(self) -> CameraGeometry:
+        geometry = self._geo_cfg.geometry(self._robot_values)
+        if self._geo_cfg.use_camera_info and self._camera_info is not None:
+            geometry = geometry.with_camera_info(*self._camera_info)
+        return geometry
+
+    def _on_camera_info(self, msg: CameraInfo) -> None:
+        info = (tuple(msg.K), int(msg.width), int(msg.height))
+        if info == self._camera_info:
+            return
+        with self._lock:
+            old = self._camera_info
+            self._camera_info = info
+            try:
+                self.geometry = self._make_geometry()
+            except (GeometryError, ValueError) as exc:
+                self._camera_info = old
+                rospy.logwarn_throttle(10.0, "lane_detector: camera_info ignored: %s" % exc)
+                return
+        if old is None:
+            rospy.loginfo("lane_detector: lane model intrinsics from camera_info (%dx%d, fx %.1f px)",
+                          info[1], info[2], info[0][0])
+
+    def _on_odom(self, msg: Odometry) -> None:
+        t = stamp_to_sec(msg.header.stamp)
+        with self._lock:
+            last = self._odo[2]
+            if last is not None and 0.0 < t - last < 1.0:
+                dt = t - last
+                self._odo[0] += abs(float(msg.twist.twist.linear.x)) * dt
+                self._odo[1] += float(msg.twist.twist.angular.z) * dt
+            self._odo[2] = t
+
+    def _lane_model(self, est: LaneEstimate) -> Tuple[LaneModel, LaneEstimate]:
+        """The frame's lane model and the estimate to publish (call with the lock held)."""
+        now = (self._odo[0], self._odo[1])
+        ds, dyaw = (0.0, 0.0) if self._odo_at_frame is None else (now[0] - self._odo_at_frame[0],
+                                                                   now[1] - self._odo_at_frame[1])
+        self._odo_at_frame = now
+        origin = roi_origin((self.geometry.width, self.geometry.height), (est.width, est.height))
+        return self.lane_model.process(est, self.geometry, origin, ds, dyaw)
+
     def _on_image(self, msg: Image) -> None:
         try:
             gray = image_to_mono8(msg)
@@ -83,21 +162,24 @@ class LaneDetectorNode:
             return
         self._run(msg.header, gray)
 
-    def _run(self, header: Any, gray: Any) -> Optional[LaneEstimate]:
+    def _run(self, header: Any, gray: Any) -> Optional[Tuple[LaneEstimate, LaneModel]]:
         want_debug = has_subscribers(self.pub_debug)
         try:
             with self._lock:
                 out = self.detector.detect(gray, debug=want_debug)
+                model, est = self._lane_model(out.estimate)
         except ValueError as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: frame rejected: %s" % exc)
             return None
         if not self.is_async:
             age = max(0.0, rospy.get_time() - stamp_to_sec(header.stamp))
-            self.pub.publish(estimate_to_msg(out.estimate, header, self.algorithm, age))
+            # The model first: the controller pairs each lane/center with the lane/model of its stamp.
+            self.pub_model.publish(model_to_msg(model, header, self.algorithm))
+            self.pub.publish(estimate_to_msg(est, header, self.algorithm, age))
         if out.debug is not None:
             self.pub_debug.publish(image_msg(out.debug, "bgr8", header))
-        return out.estimate
+        return est, model
 
     # -- asynchronous detectors ------------------------------------------------------------------
     def _work(self) -> None:
@@ -110,13 +192,13 @@ class LaneDetectorNode:
             if job is None:
                 continue
             try:
-                est = self._run(job[0], job[1])
+                result = self._run(job[0], job[1])
             except Exception as exc:  # noqa: BLE001 - the worker must survive any one frame
                 rospy.logerr_throttle(2.0, "lane_detector: worker error: %s" % exc)
                 continue
-            if est is not None:
+            if result is not None:
                 with self._lock:
-                    self._latest = (job[0], est)
+                    self._latest = (job[0], result[0], result[1])
 
     def _publish_latest(self, event: Any) -> None:
         with self._lock:
@@ -124,8 +206,9 @@ class LaneDetectorNode:
             stale_s = float(getattr(self.detector.config, "stale_s", 0.5))
         if latest is None:
             return
-        header, est = latest
+        header, est, model = latest
         age = max(0.0, rospy.get_time() - stamp_to_sec(header.stamp))
+        self.pub_model.publish(model_to_msg(model, header, self.algorithm))
         self.pub.publish(estimate_to_msg(est, header, self.algorithm, age, stale=age > stale_s))
 
 
