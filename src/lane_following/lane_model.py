@@ -302,11 +302,12 @@ def _stack(lines: Sequence[LineObservation], sides: Sequence[int]) -> Tuple[np.n
     return pts, sds, sig
 
 
-def _fresh_fit(config: LaneModelConfig, lines: Sequence[LineObservation],
-               centre: Optional[LineObservation]) -> Optional[Tuple[np.ndarray, np.ndarray]]:
-    """Fit from the prior; the sides are assigned again from the fitted state until they settle."""
+def _fresh_fit(config: LaneModelConfig, lines: Sequence[LineObservation], centre: Optional[LineObservation],
+               reference: Optional[np.ndarray] = None) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """Fit from the prior; the sides are first assigned against ``reference`` (the tracked state when
+    restarting after rejections, else the prior), then again from the fitted state until they settle."""
     x0, P0 = _prior(config)
-    sides = _assign_sides(x0, lines)
+    sides = _assign_sides(x0 if reference is None else reference, lines)
     fit = _fit(x0, P0, lines, sides, centre, iterations=4)
     for _ in range(2):
         if fit is None or not lines:
@@ -406,7 +407,8 @@ class LaneTracker:
         lines, centre = ([], None) if estimate is None else observations(estimate, geometry, roi_origin, cfg)
         conf_in = 0.0 if estimate is None else float(estimate.confidence)
         if self._x is None or self._lost or self._rejected_frames >= cfg.max_rejected_frames:
-            fit = _fresh_fit(cfg, lines, centre)
+            reference = None if self._x is None or self._lost else self._x
+            fit = _fresh_fit(cfg, lines, centre, reference)
             if fit is None:
                 return self._blind_model(0)
             self._x, self._P = fit
@@ -463,8 +465,8 @@ class LaneModelEstimator:
     """Per frame: the lane model, and (tracker on) the lane centre the controller sees.
 
     Without the tracker, the model is :func:`measure`'s and the detector's estimate passes unchanged.
-    With it, the model is the tracker's, and the estimate becomes: the detector's own when the tracker
-    accepted a line of it; HELD at the tracked centre line (projected onto the last look-ahead row) with
+    With it, the model is the tracker's (a detector's own HELD estimate is not fused: it repeats old
+    state), and the estimate becomes: the detector's own when the tracker accepted a line of it; HELD at the tracked centre line (projected onto the last look-ahead row) with
     the tracker's decaying confidence when the frame was blind or all its lines were rejected; NO_LINES
     once the tracker declared the lane LOST.  The controller's lane-lost logic (``min_confidence``,
     ``no_lines_timeout``) therefore follows the tracker.
@@ -505,8 +507,9 @@ class LaneModelEstimator:
         if not self.config.tracker:
             return measure(estimate, geometry, roi_origin, self.config), estimate
         self.tracker.predict(distance_m, yaw_change_rad)
-        model = self.tracker.update(estimate if estimate.status != LaneStatus.NO_LINES else None, geometry,
-                                    roi_origin)
+        # A detector's HELD estimate repeats earlier state (K-Means' last centroids): no new measurement.
+        fresh = estimate.status in (LaneStatus.ONE_LINE, LaneStatus.TWO_LINES)
+        model = self.tracker.update(estimate if fresh else None, geometry, roi_origin)
         if model.status == LaneModelStatus.TRACKED:
             return model, estimate
         if model.status != LaneModelStatus.PREDICTED:

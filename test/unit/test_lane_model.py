@@ -243,3 +243,13 @@ def test_lookahead_point_lies_on_the_circle(radius) -> None:
         x, y = lookahead_point(m, L)
         assert math.isclose(math.hypot(x, y), L, rel_tol=1e-6)
         assert math.isclose(math.hypot(x, y - radius), abs(radius), rel_tol=1e-6)
+
+
+def test_a_detectors_held_estimate_is_not_fused(course) -> None:
+    lane = course.lanes["outer"]
+    est = LaneModelEstimator(LaneModelConfig(tracker=True))
+    seen = _truth_estimate(lane, _pose(lane, 14.0, 0.2))
+    est.process(seen, GEO, ROI)
+    held = LaneEstimate(LaneStatus.HELD, seen.cx, seen.cy, seen.width, seen.height, seen.lines, 0.25)
+    m, out = est.process(held, GEO, ROI, distance_m=0.1)
+    assert m.status == LaneModelStatus.PREDICTED and m.lines_used == 0 and out.status == LaneStatus.HELD
