@@ -109,11 +109,12 @@ def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     p.add_argument("--tracker", dest="tracker", action="store_true", default=None,
-                   help="track the lane (cfg/LaneModel.cfg tracker: true; default: as the preset says)")
+                   help="track the lane (cfg/LaneModel.cfg tracker: true; default: as the preset says; lock-step only, "
+                        "under --ros use --preset beyond)")
     p.add_argument("--no-tracker", dest="tracker", action="store_false", help="each frame on its own")
     p.add_argument("--steering-law", default=None, choices=STEERING_LAWS,
-                   help="vehicle_controller steering_law (default: as the preset says; paper in every shipped "
-                        "course preset, pure_pursuit in the beyond presets)")
+                   help="vehicle_controller steering_law (default: as the preset says: paper in the course and "
+                        "highway presets, pure_pursuit in the beyond presets; lock-step only)")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -207,6 +208,10 @@ def _run_ros(args: Any) -> Any:
 
 
 def run_trial_cmd(args: Any) -> int:
+    if args.ros and (args.tracker is not None or args.steering_law is not None):
+        sys.stderr.write("lanefollow trial: --tracker/--no-tracker/--steering-law are lock-step options; under "
+                         "--ros choose them with a preset (--preset beyond)\n")
+        return 2
     if args.ros:
         if getattr(args, "distance", None) is not None:
             from lane_following.evaluation.attempt import TrialError

@@ -25,6 +25,9 @@ Behaviour:
   original REU controller's ``-atan2(offset, lookahead) * twist_multiplier`` of the last good estimate
   (``twist_law: reu``, :mod:`lane_following.control.reu`; not rate-limited, 0 whenever the speed is 0).
   REP 103 signs: > 0 turns left; a lane centre right of the image centre steers right.
+  With ``steering_law`` pure_pursuit or curvature (:mod:`lane_following.control.geometric`) the target is
+  instead ``atan(wheelbase * kappa)`` of the law's curvature on the frame's lane model (the ``model``
+  argument of :meth:`VehicleControllerCore.on_lane_center`); a frame without a valid model is blind.
 * Timing: a command goes out for every estimate; the timer re-sends when waiting
   for its next tick would leave more than ``heartbeat_period`` between commands,
   or at once when the safety state changed.  The setpoint keeps moving towards its
