@@ -319,9 +319,12 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
             ds, dyaw = (0.0, 0.0) if odo is None else (
                 now_odo[0] - odo[0], (now_odo[1] - odo[1] + math.pi) % (2.0 * math.pi) - math.pi)
             odo = now_odo
-            x0, y0, _, _ = roi_bounds(frame.shape[0], frame.shape[1], pre_cfg)
-            model, est = lane_model.process(est, geometry, (float(x0), float(y0)), ds, dyaw)
-            model_counts[model.status.name] = model_counts.get(model.status.name, 0) + 1
+            model = None
+            if lane_model.config.tracker or ctrl_cfg.steering_law != "paper":
+                # (the paper's configuration skips it: its trials and their charged frame times stay as they were)
+                x0, y0, _, _ = roi_bounds(frame.shape[0], frame.shape[1], pre_cfg)
+                model, est = lane_model.process(est, geometry, (float(x0), float(y0)), ds, dyaw)
+                model_counts[model.status.name] = model_counts.get(model.status.name, 0) + 1
             ms = (time.perf_counter() - t0) * 1000.0
             frame_ms.append(ms)
             status_counts[est.status.name] = status_counts.get(est.status.name, 0) + 1
