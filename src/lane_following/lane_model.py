@@ -466,9 +466,10 @@ class LaneModelEstimator:
 
     Without the tracker, the model is :func:`measure`'s and the detector's estimate passes unchanged.
     With it, the model is the tracker's (a detector's own HELD estimate is not fused: it repeats old
-    state), and the estimate becomes: the detector's own when the tracker accepted a line of it; HELD at the tracked centre line (projected onto the last look-ahead row) with
-    the tracker's decaying confidence when the frame was blind or all its lines were rejected; NO_LINES
-    once the tracker declared the lane LOST.  The controller's lane-lost logic (``min_confidence``,
+    state), and the estimate becomes: the detector's own when the tracker accepted a line of it; HELD at
+    the tracked centre line (projected onto the last look-ahead row) with the tracker's decaying confidence
+    when the frame was blind or all its lines were rejected; NO_LINES once the tracker declared the lane
+    LOST.  The controller's lane-lost logic (``min_confidence``,
     ``no_lines_timeout``) therefore follows the tracker.
 
     State kept between frames: the tracker and the last look-ahead row; :meth:`reset` clears both.
