@@ -7,8 +7,10 @@ Subscribes:
         texture: the preprocessor's ROI in grayscale, same pixel frame as lane/preprocessed.
     camera_info (sensor_msgs/CameraInfo): the intrinsics of the lane model's camera geometry (with
         ``~lane_model/use_camera_info``; until one arrives, or without it, the cfg's values).
-    odom (nav_msgs/Odometry): speed and yaw rate that move the lane tracker between frames (without it
-        the tracker predicts no motion and declares no loss by distance).
+    odom (nav_msgs/Odometry): speed and yaw rate that move the lane tracker between frames.
+    vehicle/ulc_cmd (UlcCmd), cmd_vel (geometry_msgs/Twist): the commanded speed (and Twist yaw rate), which
+        move the tracker instead while no odom has arrived for ODOM_TIMEOUT s (a car without odometry still
+        decays the confidence and declares the lane lost by distance).
 Publishes:
     lane/center (lane_following/LaneCenter): header copied from the frame; with ``~lane_model/tracker`` the
         tracker's view (HELD at the tracked centre with decaying confidence while blind, NO_LINES once lost).
@@ -33,6 +35,7 @@ import threading
 from typing import Any, Optional, Tuple
 
 import rospy
+from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -43,8 +46,11 @@ from lane_following.imgmsg import ImageFormatError, image_to_mono8
 from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
+from lane_following.msg import UlcCmd
 from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg, safe_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import estimate_to_msg, model_to_msg
+
+ODOM_TIMEOUT = 0.5  # s: without odom for this long the tracker moves by the commanded speed
 
 
 class LaneDetectorNode:
@@ -65,6 +71,9 @@ class LaneDetectorNode:
         self.geometry = self._geo_cfg.geometry()
         self._odo = [0.0, 0.0, None]  # distance (m) and yaw (rad) integrated from odom, last odom stamp (s)
         self._odo_at_frame: Optional[Tuple[float, float]] = None
+        self._odom_heard: Optional[float] = None  # receive time (s) of the last odom
+        self._command = (0.0, 0.0)  # commanded speed (m/s) and yaw rate (rad/s)
+        self._frame_stamp: Optional[float] = None
         self.pub_debug = rospy.Publisher("lane/debug", Image, queue_size=1)
         self.dropped = 0
         self._lock = threading.Lock()
@@ -78,6 +87,8 @@ class LaneDetectorNode:
                                                    self._on_lane_model_config, namespace="lane_model")
         rospy.Subscriber("camera_info", CameraInfo, self._on_camera_info, queue_size=1)
         rospy.Subscriber("odom", Odometry, self._on_odom, queue_size=10)
+        rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, self._on_ulc_cmd, queue_size=1)
+        rospy.Subscriber("cmd_vel", Twist, self._on_cmd_vel, queue_size=1)
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
         if hasattr(self.detector, "warmup"):
             self.detector.warmup()  # load the model and run it once before the first real frame
@@ -138,9 +149,22 @@ class LaneDetectorNode:
                 self._odo[0] += abs(float(msg.twist.twist.linear.x)) * dt
                 self._odo[1] += float(msg.twist.twist.angular.z) * dt
             self._odo[2] = t
+            self._odom_heard = rospy.get_time()
 
-    def _lane_model(self, est: LaneEstimate) -> Tuple[LaneModel, LaneEstimate]:
+    def _on_ulc_cmd(self, msg: Any) -> None:
+        self._command = (max(0.0, float(msg.linear_velocity)), 0.0)
+
+    def _on_cmd_vel(self, msg: Twist) -> None:
+        self._command = (max(0.0, float(msg.linear.x)), float(msg.angular.z))
+
+    def _lane_model(self, est: LaneEstimate, stamp: float) -> Tuple[LaneModel, LaneEstimate]:
         """The frame's lane model and the estimate to publish (call with the lock held)."""
+        dt = 0.0 if self._frame_stamp is None else min(max(stamp - self._frame_stamp, 0.0), 1.0)
+        self._frame_stamp = stamp
+        if self._odom_heard is None or rospy.get_time() - self._odom_heard > ODOM_TIMEOUT:
+            # No odometry: the commanded motion (the issue's "commanded, or from odometry when present").
+            self._odo[0] += self._command[0] * dt
+            self._odo[1] += self._command[1] * dt
         now = (self._odo[0], self._odo[1])
         ds, dyaw = (0.0, 0.0) if self._odo_at_frame is None else (now[0] - self._odo_at_frame[0],
                                                                    now[1] - self._odo_at_frame[1])
@@ -167,7 +191,7 @@ class LaneDetectorNode:
         try:
             with self._lock:
                 out = self.detector.detect(gray, debug=want_debug)
-                model, est = self._lane_model(out.estimate)
+                model, est = self._lane_model(out.estimate, stamp_to_sec(header.stamp))
         except ValueError as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: frame rejected: %s" % exc)
