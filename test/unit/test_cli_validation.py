@@ -183,3 +183,11 @@ def test_max_frames_zero_means_all_and_a_limit_stops_early(tmp_path, capsys) -> 
     assert len(capsys.readouterr().out.splitlines()) == 2
     assert main(["detect", str(tmp_path), "--algorithm", "largest_contour", "--max-frames", "0"]) == 0
     assert len(capsys.readouterr().out.splitlines()) == 3
+
+
+def test_trial_lane_model_options_are_lock_step_only(capsys) -> None:
+    assert main(["trial", "-a", "dbscan", "--ros", "--tracker"]) == 2
+    assert "--preset beyond" in capsys.readouterr().err
+    assert main(["trial", "-a", "dbscan", "--ros", "--steering-law", "pure_pursuit"]) == 2
+    with pytest.raises(SystemExit):
+        main(["trial", "-a", "dbscan", "--steering-law", "stanley"])
