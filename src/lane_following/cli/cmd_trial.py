@@ -46,7 +46,7 @@ def register(sub: Any) -> None:
     s.add_argument("--course", default="lot_h_replica")
     s.add_argument("--preset", default=None,
                    help="preset setting for every algorithm (course, the default; highway; reu = the original REU "
-                        "code's values)")
+                        "code's values; beyond = the lane tracker and pure pursuit)")
     s.add_argument("--seed", type=seed_int, default=0)
     s.add_argument("--top-speed-laps", type=positive_int, default=5)
     s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
@@ -64,9 +64,6 @@ def register(sub: Any) -> None:
     s.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     s.add_argument("--processes", type=int_range(1, 64), default=2, help="worker processes (default 2: both cores)")
-    s.add_argument("--preset", default=None,
-                   help="preset setting for every algorithm (course = the paper's configuration, the default; beyond = "
-                        "the lane tracker and pure pursuit) or a YAML file; run the study once per setting to compare")
     s.set_defaults(func=run_study_cmd)
 
     d = sub.add_parser("demo", help="the quick-start: a default trial (DBSCAN, both lanes, embedded course)",
