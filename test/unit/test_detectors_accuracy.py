@@ -286,8 +286,34 @@ def test_dbscan_single_line_steers_away_from_it() -> None:
 
 def test_dbscan_zero_downsampling_percent_runs() -> None:
     """percent_downsample = 0 divided by zero in the REU node; here it keeps one point (no cluster)."""
-    est = create("dbscan", {"percent_downsample": 0.0}).detect(F.case("straight_solid").mask).estimate
+    est = create("dbscan", {"point_source": "raster", "percent_downsample": 0.0}).detect(
+        F.case("straight_solid").mask).estimate
     assert est.status == LaneStatus.NO_LINES
+
+
+@pytest.mark.parametrize("case_name", ("straight", "curve_left", "dashed_phase", "stop_bar"))
+def test_dbscan_every_hough_input_and_point_source_finds_the_centre(case_name: str) -> None:
+    """The fast path (run centres, sampled segments) against the REU node's (Canny edges, drawn pixels)."""
+    case = F.case(case_name)
+    for thin in (True, False):
+        for source in ("segments", "raster"):
+            est = run_case("dbscan", case, {"hough_thin": thin, "point_source": source})
+            assert est.status == LaneStatus.TWO_LINES, (thin, source)
+            assert abs(error_px(est, case.scene)) <= TOLERANCE_PX["dbscan"], (thin, source)
+
+
+def test_dbscan_sampled_points_lie_on_the_segments_inside_the_image_without_duplicates() -> None:
+    det = create("dbscan", {"sample_step_px": 5.0, "max_points": 2000})
+    segs = np.array([[10, -50, 10, 100], [10, 0, 10, 100], [300, 0, 200, 99]], np.float32)  # first two overlap
+    pts = det.points(segs, (100, 320))
+    assert pts[:, 1].min() >= 0 and pts[:, 1].max() <= 99 and pts[:, 0].max() <= 319
+    cells = {(int(x // 5), int(y // 5)) for x, y in pts}
+    assert len(cells) == len(pts)  # one point per 5 px cell: the overlap added none
+    on_first = np.abs(pts[:, 0] - 10) < 1e-3
+    assert 19 <= on_first.sum() <= 21  # 100 px at 5 px, once
+    t = (pts[~on_first, 1]) / 99.0  # the slanted segment: x = 300 - 100 t
+    np.testing.assert_allclose(pts[~on_first, 0], 300 - 100 * t, atol=1e-3)
+    assert len(create("dbscan", {"sample_step_px": 1.0, "max_points": 50}).points(segs, (100, 320))) == 50
 
 
 def test_dbscan_min_cluster_points_rejects_small_clusters() -> None:
@@ -328,6 +354,27 @@ def test_sample_segments_and_downsampling() -> None:
     assert len(common.downsample_points(many, 10.0, 1000)) == 50
     assert len(common.downsample_points(many, 100.0, 40)) == 40
     assert len(common.downsample_points(many, 0.0, 1000)) == 1
+
+
+def test_run_centres_marks_the_middle_of_each_run_once() -> None:
+    mask = np.zeros((4, 12), np.uint8)
+    mask[0, 2:7] = 255   # odd run 2..6 -> 4
+    mask[1, 2:6] = 255   # even run 2..5 -> 3 (the left middle)
+    mask[1, 9:12] = 255  # a second run in the row, touching the right border -> 10
+    mask[2, 0] = 255     # a one-pixel run at the left border, right after the border run above
+    before = mask.copy()
+    out = common.run_centres(mask)
+    np.testing.assert_array_equal(mask, before)
+    assert [tuple(p) for p in np.argwhere(out)] == [(0, 4), (1, 3), (1, 10), (2, 0)]
+    assert set(np.unique(out).tolist()) == {0, 255}
+    again = common.run_centres(np.zeros_like(mask), out)  # the buffer is reused and cleared
+    assert again is out and not again.any()
+
+
+def test_dedupe_points_keeps_the_first_per_cell_in_order() -> None:
+    pts = np.array([[0.5, 0.5], [9.0, 9.0], [1.5, 1.0], [12.0, 1.0], [9.5, 9.9], [-3.0, 0.0]], np.float32)
+    np.testing.assert_array_equal(common.dedupe_points(pts, 4.0), pts[[0, 1, 3, 5]])
+    assert len(common.dedupe_points(pts[:1], 4.0)) == 1
 
 
 def test_clusters_nearest_bottom() -> None:

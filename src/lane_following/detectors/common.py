@@ -167,6 +167,66 @@ def extend_segments(segs: np.ndarray, factor: float, max_length_px: float) -> np
     return out
 
 
+def run_centres(mask: np.ndarray, out: Optional[np.ndarray] = None) -> np.ndarray:
+    """The middle pixel of every horizontal run of non-zero pixels of ``mask``.
+
+    A painted line seen by a forward camera crosses each row as one run, a few to ~30 px wide; its middle
+    pixel lies on the line's centre line.  Hough on these pixels sees each marking once, one pixel a row,
+    where Canny gives two edges a marking (and the ends of every dash): about a quarter of the pixels, so
+    about a third of the Hough time (``HoughLinesP`` votes once per pixel and angle), and segments on the
+    paint's centre instead of its borders.
+
+    Args:
+        mask: ``(H, W) uint8`` (non-zero = paint); not modified.
+        out: optional ``(H, W) uint8`` buffer to write into (reused between frames: no allocation).
+
+    Returns:
+        ``(H, W) uint8``: 255 at each run's middle pixel (the left one of an even-width run), 0 elsewhere.
+    """
+    h, w = mask.shape[:2]
+    if out is None or out.shape != (h, w) or out.dtype != np.uint8:
+        out = np.zeros((h, w), np.uint8)
+    else:
+        out.fill(0)
+    pts = cv2.findNonZero(mask)
+    if pts is None:
+        return out
+    pts = pts.reshape(-1, 2)
+    # Row-major index with one virtual column of padding, so that the last pixel of a row and the first
+    # of the next are never consecutive (never one run).
+    flat = pts[:, 1].astype(np.int64) * (w + 1) + pts[:, 0]
+    breaks = np.flatnonzero(np.diff(flat) != 1)
+    starts = np.concatenate(([0], breaks + 1))
+    ends = np.concatenate((breaks, [len(flat) - 1]))
+    mid = (flat[starts] + flat[ends]) // 2
+    out[mid // (w + 1), mid % (w + 1)] = 255
+    return out
+
+
+def dedupe_points(points: np.ndarray, cell_px: float) -> np.ndarray:
+    """Keep the first point of ``points`` in each ``cell_px`` square cell (order kept).
+
+    Overlapping extended segments (Hough returns a line several times, and extension makes
+    neighbouring dashes overlap) put points on top of each other: they add DBSCAN cost, not
+    information, and weigh a line by how many segments Hough found on it.
+
+    Args:
+        points: ``(M, 2) float32`` ``x, y`` (px).
+        cell_px: cell side (px, > 0).
+
+    Returns:
+        ``(K, 2) float32``, K <= M.
+    """
+    if len(points) < 2:
+        return points
+    cells = np.floor(points / max(float(cell_px), 1e-3)).astype(np.int64)
+    cells -= cells.min(axis=0)
+    keys = cells[:, 1] * (int(cells[:, 0].max()) + 1) + cells[:, 0]
+    _, first = np.unique(keys, return_index=True)
+    first.sort()
+    return points[first]
+
+
 def rasterize_segments(segs: np.ndarray, shape: Tuple[int, int], thickness: int = 2) -> np.ndarray:
     """Draw segments into a new ``(H, W) uint8`` mask (255 on the lines); drawing clips to the image."""
     mask = np.zeros(shape[:2], np.uint8)

@@ -35,6 +35,7 @@ from lane_following.params import ConfigBase, ConfigError, cfg_field
 
 CENTRE_MODES = ("centroid", "common_row")
 LINE_PAIRS = ("nearest_bottom", "innermost")
+POINT_SOURCES = ("segments", "raster")
 SIDE_SLOPE = common.SIDE_SLOPE
 
 
@@ -45,6 +46,7 @@ class DbscanConfig(ConfigBase):
     CFG = "Dbscan"
 
     canny_enable: bool = cfg_field(True)
+    hough_thin: bool = cfg_field(True)
     canny_low: int = cfg_field(50, 0, 1000)
     canny_high: int = cfg_field(150, 0, 1000)
     hough_rho_px: float = cfg_field(1.0, 0.5, 20.0)
@@ -55,6 +57,8 @@ class DbscanConfig(ConfigBase):
     min_abs_slope: float = cfg_field(0.5, 0.0, 100.0)
     extension_factor: float = cfg_field(2.0, 1.0, 5.0)
     extension_max_length_px: int = cfg_field(100, 0, 2000)
+    point_source: str = cfg_field("segments")
+    sample_step_px: float = cfg_field(4.0, 1.0, 100.0)
     line_thickness_px: int = cfg_field(2, 1, 10)
     percent_downsample: float = cfg_field(10.0, 0.0, 100.0)
     max_points: int = cfg_field(200, 10, 2000)
@@ -67,6 +71,9 @@ class DbscanConfig(ConfigBase):
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
 
     def check(self) -> None:
+        if self.point_source not in POINT_SOURCES:
+            raise ConfigError("DbscanConfig.point_source must be one of %s, got %r"
+                              % (POINT_SOURCES, self.point_source))
         if self.centre_mode not in CENTRE_MODES:
             raise ConfigError("DbscanConfig.centre_mode must be one of %s, got %r" % (CENTRE_MODES, self.centre_mode))
         if self.line_pair not in LINE_PAIRS:
@@ -87,33 +94,68 @@ class DbscanDetector(LaneDetector):
 
     def __init__(self, config: Optional[DbscanConfig] = None) -> None:
         super().__init__(config)
+        self._thin = np.zeros((1, 1), np.uint8)  # run_centres buffer, reused while the input size stays
+        self._db = self._make_dbscan(self.config)
         # Pay scikit-learn's one-time costs (lazy imports, thread-pool discovery) before the first frame.
         self.cluster(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]], np.float32))
+
+    def configure(self, config: DbscanConfig) -> None:
+        super().configure(config)
+        self._db = self._make_dbscan(config)
+
+    @staticmethod
+    def _make_dbscan(cfg: DbscanConfig) -> DBSCAN:
+        # Brute force: at most max_points (default 200) points, so the distance matrix is small (<= 32 MB at the
+        # cfg's 2000), and building no tree is cheaper than any tree's query savings. Measured on the udacity_p1
+        # course-preset points (2-core machine, load ~2.5, p50 of fit_predict): 100 points brute 0.78-0.81 ms,
+        # ball_tree 0.96-0.98 ms (leaf_size 8 or 30), kd_tree 1.03-1.13 ms; 50 points 0.64 / 0.84-0.87 / 0.89-0.94.
+        # leaf_size does not apply to brute force.
+        return DBSCAN(eps=cfg.eps_px, min_samples=cfg.min_samples, algorithm="brute")
+
+    def hough_input(self, image: np.ndarray) -> np.ndarray:
+        """What Hough runs on: the run centres (``hough_thin``), Canny edges or the mask itself."""
+        cfg = self.config
+        if cfg.hough_thin:
+            self._thin = common.run_centres(image, self._thin)
+            return self._thin
+        return common.canny(image, cfg.canny_low, cfg.canny_high) if cfg.canny_enable else image
 
     def segments(self, image: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """Raw Hough segments and the filtered, extended ones (``(N, 4) float32`` each)."""
         cfg = self.config
-        edges = common.canny(image, cfg.canny_low, cfg.canny_high) if cfg.canny_enable else image
-        raw = common.hough_segments(edges, cfg.hough_rho_px, cfg.hough_theta_deg, cfg.hough_threshold,
-                                    cfg.min_line_length_px, cfg.max_line_gap_px)
+        # A marking gives Canny two edge pixels a row, the run centres one: half the votes for the same line.
+        votes = (cfg.hough_threshold + 1) // 2 if cfg.hough_thin else cfg.hough_threshold
+        raw = common.hough_segments(self.hough_input(image), cfg.hough_rho_px, cfg.hough_theta_deg,
+                                    votes, cfg.min_line_length_px, cfg.max_line_gap_px)
         kept = common.filter_segments(raw, cfg.min_line_length_px, cfg.min_abs_slope)
         return raw, common.extend_segments(kept, cfg.extension_factor, cfg.extension_max_length_px)
 
+    def points(self, segs: np.ndarray, shape: Tuple[int, int]) -> np.ndarray:
+        """The ``(M, 2) float32`` points clustered, at most ``max_points`` (see ``point_source``)."""
+        cfg = self.config
+        if cfg.point_source == "raster":
+            drawn = common.rasterize_segments(segs, shape, cfg.line_thickness_px)
+            return common.downsample_points(common.mask_points(drawn), cfg.percent_downsample, cfg.max_points)
+        h, w = shape[:2]
+        pts, _ = common.sample_segments(segs, cfg.sample_step_px)
+        # Extension reaches past the border; the raster source clips by drawing, this one drops.
+        inside = (pts[:, 0] >= 0) & (pts[:, 0] <= w - 1) & (pts[:, 1] >= 0) & (pts[:, 1] <= h - 1)
+        pts = pts[inside]
+        pts = common.dedupe_points(pts, cfg.sample_step_px)
+        return common.downsample_points(pts, 100.0, cfg.max_points)
+
     def cluster(self, points: np.ndarray) -> np.ndarray:
         """DBSCAN labels ``(M,) int`` (-1 = noise) of ``(M, 2)`` points."""
-        cfg = self.config
         if len(points) == 0:
             return np.zeros(0, np.int64)
-        db = DBSCAN(eps=cfg.eps_px, min_samples=cfg.min_samples, algorithm="ball_tree")
         with common.sklearn_single_thread():
-            return db.fit_predict(points)
+            return self._db.fit_predict(np.asarray(points, np.float64))
 
     def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
         cfg = self.config  # type: DbscanConfig
         h, w = image.shape
         raw, segs = self.segments(image)
-        drawn = common.rasterize_segments(segs, image.shape, cfg.line_thickness_px)
-        points = common.downsample_points(common.mask_points(drawn), cfg.percent_downsample, cfg.max_points)
+        points = self.points(segs, image.shape)
         labels = self.cluster(points)
         if cfg.line_pair == "innermost":
             chosen = common.clusters_innermost_pair(points, labels, w, h, cfg.min_cluster_points)
