@@ -59,31 +59,37 @@ class LargestContourDetector(LaneDetector):
         self._kernel_side = -1
         self._kernel = np.ones((1, 1), np.uint8)
 
-    def _dilated(self, image: np.ndarray) -> np.ndarray:
+    def _dilated(self, image: np.ndarray, x0: int, x1: int) -> np.ndarray:
+        """Columns ``x0:x1`` of the dilated mask (a new array; the input is never modified).
+
+        ``dilate_iterations`` passes of a ``k x k`` square equal one pass of a square of side
+        ``iterations * (k - 1) + 1`` (a dilation by a rectangle is separable, and rectangles add up),
+        and only the searched columns plus the kernel's reach are dilated: the same pixels as
+        dilating the whole mask three times, at a third of the cost or less.
+        """
         cfg = self.config
         if cfg.dilate_iterations <= 0 or cfg.dilate_kernel_px <= 1:
-            return image
-        if self._kernel_side != cfg.dilate_kernel_px:
-            self._kernel = np.ones((cfg.dilate_kernel_px, cfg.dilate_kernel_px), np.uint8)
-            self._kernel_side = cfg.dilate_kernel_px
-        # cv2.dilate writes a new array: the input is never modified.
-        return cv2.dilate(image, self._kernel, iterations=cfg.dilate_iterations)
+            return image[:, x0:x1]
+        side = cfg.dilate_iterations * (cfg.dilate_kernel_px - 1) + 1
+        if self._kernel_side != side:
+            self._kernel = cv2.getStructuringElement(cv2.MORPH_RECT, (side, side))
+            self._kernel_side = side
+        reach = side // 2
+        a, b = max(0, x0 - reach), min(image.shape[1], x1 + reach)
+        return cv2.dilate(image[:, a:b], self._kernel)[:, x0 - a: x1 - a]
 
     def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
         cfg = self.config  # type: LargestContourConfig
         h, w = image.shape
-        mask = self._dilated(image)
         # Search only the half where the followed line is, so the other lane line or the
         # oncoming lane cannot win (the REU node searched the right half).
-        x0 = 0
+        x0, x1 = 0, w
         if cfg.search_half_only:
             if cfg.follow_side == "right":
                 x0 = w // 2
-                region = mask[:, x0:]
             else:
-                region = mask[:, : w - w // 2]
-        else:
-            region = mask
+                x1 = w - w // 2
+        region = self._dilated(image, x0, x1)
         # findContours leaves its input alone since OpenCV 3.2 (the contract test checks it).
         contours, _ = cv2.findContours(np.ascontiguousarray(region), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
         best = None
