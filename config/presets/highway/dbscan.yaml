@@ -22,6 +22,8 @@ lane_detector:
   # Far dashes are 10-30 px long on 480-720 px high frames: fewer votes, shorter segments, smaller clusters.
   hough_threshold: 10
   min_line_length_px: 8
+  # ... so no extra length limit: min_line_length_px alone decides.
+  min_segment_length_px: 0
   max_line_gap_px: 20
   percent_downsample: 20.0
   eps_px: 30.0

@@ -150,3 +150,14 @@ def existing_dir(text: str) -> str:
 
 __all__ = ["BoundedInt", "CfgFloat", "FiniteFloat", "cfg_float", "existing_dir", "existing_file", "finite_float",
            "int_range", "nonneg_float", "nonneg_int", "positive_float", "positive_int", "seed_int"]
+
+
+def image_size(text: str) -> "tuple":
+    """``type=`` for ``WxH`` (two integers 16-8192, e.g. ``640x480``): returns ``(width, height)``."""
+    parts = str(text).lower().split("x")
+    if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+        raise argparse.ArgumentTypeError("%r is not a size WxH (e.g. 640x480)" % text)
+    w, h = int(parts[0]), int(parts[1])
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise argparse.ArgumentTypeError("%s is out of range (expected width and height 16-8192)" % text)
+    return w, h

@@ -7,6 +7,8 @@
   the lane-centre error against the synthetic ground truth on a generated scene set, and per lighting
   family (``lane_following.synth.LIGHTING_FAMILIES``) the share of frames with a lane centre and its error
   as a percentage of the image width, with the fixed and/or the adaptive marking extraction.
+  ``--images DIR|GLOB... [--size WxH]`` adds the same latency table on real frames (no ground truth: the share
+  of frames with a lane centre and with two lines instead of the error).
 """
 from __future__ import annotations
 
@@ -20,9 +22,9 @@ from typing import Any, Dict, List, Optional, Sequence, Tuple
 import cv2
 import numpy as np
 
-from lane_following.cli.argtypes import nonneg_int, positive_int, seed_int
+from lane_following.cli.argtypes import image_size, nonneg_int, positive_int, seed_int
 from lane_following.cli.inputs import add_allow_truncated, report_truncated
-from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, create
+from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, LaneStatus, create
 
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
 
@@ -72,6 +74,13 @@ def register(subparsers: Any) -> None:
                         % ", ".join(_lighting_families()))
     b.add_argument("--family-scenes", type=positive_int, default=20,
                    help="synthetic scenes per lighting family (default 20)")
+    b.add_argument("--images", nargs="+", metavar="DIR|GLOB",
+                   help="also bench on real frames: folders of images, image files or glob patterns (quote them); "
+                        "no ground truth, so the table gives latency and the share of frames with a centre / with "
+                        "two lines")
+    b.add_argument("--size", type=image_size, metavar="WxH",
+                   help="resize every --images frame to WxH (INTER_AREA) before preprocessing, e.g. 640x480 "
+                        "(default: as read)")
     b.add_argument("--json", action="store_true", help="print JSON instead of a table")
     b.set_defaults(func=run_bench)
 
@@ -226,9 +235,13 @@ def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed:
         with_pre.append((time.perf_counter() - t0) * 1000.0)
     errors = []  # type: List[float]
     by_kind = {}  # type: Dict[str, List[float]]
+    with_centre = two_lines = 0
     for f, x, r in zip(frames, inputs, results):
         det.reset()  # each scene alone: no state carried from an unrelated scene
-        err = centre_error_px(det.detect(x).estimate, r.roi, f.center_x)
+        est = det.detect(x).estimate
+        with_centre += int(est.has_center)
+        two_lines += int(est.status == LaneStatus.TWO_LINES)
+        err = centre_error_px(est, r.roi, f.center_x) if f.center_x is not None else float("nan")
         errors.append(err)
         by_kind.setdefault(getattr(f, "kind", "?"), []).append(err)
     errs = np.asarray(errors)
@@ -240,6 +253,8 @@ def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed:
             "detect_cpu_p50_ms": cp50, "detect_cpu_p99_ms": cp99,
             "with_preprocess_p50_ms": wp50, "with_preprocess_p99_ms": wp99, "scenes": len(errors),
             "found_frac": float(len(found)) / max(len(errors), 1),
+            "centre_frac": float(with_centre) / max(len(errors), 1),
+            "two_lines_frac": float(two_lines) / max(len(errors), 1),
             "error_mean_px": float(found.mean()) if len(found) else float("nan"),
             "error_p95_px": float(np.percentile(found, 95)) if len(found) else float("nan"),
             "error_by_kind_mean_px": {k: (float(np.nanmean(v)) if np.isfinite(v).any() else None)
@@ -314,27 +329,24 @@ def run_bench(args: argparse.Namespace) -> int:
     scenes = make_scene_set(args.scenes, seed=args.seed)
     frames = [_KindFrame(render_road(s), kinds[i % len(kinds)] if kinds else "?") for i, s in enumerate(scenes)]
     main_mode = args.threshold_mode if args.threshold_mode != "both" else None
+    real = load_bench_images(args.images, args.size) if args.images else []  # checked before anything runs
     rows = [bench_detector(n, args.config, frames, args.frames, main_mode) for n in names]
+    real_rows = [bench_detector(n, args.config, real, args.frames, main_mode) for n in names] if real else []
     lighting = _run_lighting(args, names)
     if args.json:
-        print(json.dumps({"size": [640, 480], "scenes": len(frames), "seed": args.seed,
-                          "load_average": os.getloadavg()[0], "threshold_mode": args.threshold_mode,
-                          "config": args.config or "cfg defaults", "results": rows, "lighting": lighting},
-                         indent=1))
+        out = {"size": [640, 480], "scenes": len(frames), "seed": args.seed,
+               "load_average": os.getloadavg()[0], "threshold_mode": args.threshold_mode,
+               "config": args.config or "cfg defaults", "results": rows, "lighting": lighting}
+        if real:
+            out["images"] = {"inputs": list(args.images), "frames": len(real),
+                             "size": list(args.size) if args.size else None, "results": real_rows}
+        print(json.dumps(out, indent=1))
         return 0
     print("Lane detectors on synthetic 640x480 frames (%d scenes, seed %d, %s); latency over %d frames"
           % (len(frames), args.seed, args.config or "cfg defaults", args.frames))
     print("load average %.2f (%d CPUs): wall-clock times include waiting for a core; cpu = process CPU time"
           % (os.getloadavg()[0], os.cpu_count() or 0))
-    head = ("algorithm", "det p50", "det p99", "cpu p50", "cpu p99", "+pre p50", "+pre p99", "found", "err mean",
-            "err p95")
-    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % head)
-    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % ("", "ms", "ms", "ms", "ms", "ms", "ms", "%", "px", "px"))
-    for r in rows:
-        print("%-16s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f %6.1f %9.2f %9.2f"
-              % (r["algorithm"], r["detect_p50_ms"], r["detect_p99_ms"], r["detect_cpu_p50_ms"], r["detect_cpu_p99_ms"],
-                 r["with_preprocess_p50_ms"], r["with_preprocess_p99_ms"], 100.0 * r["found_frac"],
-                 r["error_mean_px"], r["error_p95_px"]))
+    _print_latency(rows, truth=True)
     kinds_seen = sorted({k for r in rows for k in r["error_by_kind_mean_px"]})
     print("\nmean error by scene kind (px; - = never found)")
     print("%-16s " % "kind" + " ".join("%15s" % r["algorithm"] for r in rows))
@@ -345,7 +357,71 @@ def run_bench(args: argparse.Namespace) -> int:
             cells.append("%15s" % ("-" if v is None else "%.2f" % v))
         print("%-16s " % k + " ".join(cells))
     _print_lighting(lighting)
+    if real:
+        sizes = sorted({"%dx%d" % (f.image.shape[1], f.image.shape[0]) for f in real})
+        print("\nLane detectors on %d real frames (%s; %s, %s); latency over %d frames; no ground truth"
+              % (len(real), " ".join(args.images), ", ".join(sizes), args.config or "cfg defaults", args.frames))
+        print("load average %.2f (%d CPUs)" % (os.getloadavg()[0], os.cpu_count() or 0))
+        _print_latency(real_rows, truth=False)
     return 0
+
+
+def _print_latency(rows: List[Dict[str, Any]], truth: bool) -> None:
+    """The latency table; with ``truth`` the error columns, else the share of frames with a centre / two lines."""
+    tail = ("found", "err mean", "err p95") if truth else ("centre", "2 lines", "")
+    units = ("%", "px", "px") if truth else ("%", "%", "")
+    head = ("algorithm", "det p50", "det p99", "cpu p50", "cpu p99", "+pre p50", "+pre p99") + tail
+    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % head)
+    print("%-16s %9s %9s %9s %9s %9s %9s %6s %9s %9s" % (("", "ms", "ms", "ms", "ms", "ms", "ms") + units))
+    for r in rows:
+        lat = "%-16s %9.3f %9.3f %9.3f %9.3f %9.3f %9.3f" % (
+            r["algorithm"], r["detect_p50_ms"], r["detect_p99_ms"], r["detect_cpu_p50_ms"], r["detect_cpu_p99_ms"],
+            r["with_preprocess_p50_ms"], r["with_preprocess_p99_ms"])
+        if truth:
+            print(lat + " %6.1f %9.2f %9.2f" % (100.0 * r["found_frac"], r["error_mean_px"], r["error_p95_px"]))
+        else:
+            print(lat + " %6.1f %9.1f" % (100.0 * r["centre_frac"], 100.0 * r["two_lines_frac"]))
+
+
+class _ImageFrame:
+    """A real frame for the bench: no ground truth (``center_x`` None); ``kind`` is its file name."""
+
+    def __init__(self, image: np.ndarray, path: str) -> None:
+        self.image = image
+        self.center_x = None
+        self.kind = os.path.basename(path)
+
+
+def load_bench_images(specs: Sequence[str], size: Optional[Tuple[int, int]] = None) -> List[Any]:
+    """Read the frames named by ``specs`` (folders, image files or glob patterns), resized to ``size`` (W, H).
+
+    Raises:
+        FrameSourceError: a spec that names nothing, a folder or pattern without images, an unreadable image.
+    """
+    import glob
+
+    from lane_following.frames import IMAGE_EXTENSIONS, FrameSourceError, list_images, read_image
+
+    paths = []  # type: List[str]
+    for spec in specs:
+        if os.path.isdir(spec):
+            found = list_images(spec)
+        elif any(c in spec for c in "*?["):
+            found = sorted(p for p in glob.glob(spec) if p.lower().endswith(IMAGE_EXTENSIONS) and os.path.isfile(p))
+        elif os.path.isfile(spec):
+            found = [spec]
+        else:
+            raise FrameSourceError("%s: no such file or folder" % spec)
+        if not found:
+            raise FrameSourceError("%s: names no images (%s)" % (spec, "/".join(IMAGE_EXTENSIONS)))
+        paths.extend(found)
+    frames = []
+    for path in paths:
+        image = read_image(path)
+        if size is not None and (image.shape[1], image.shape[0]) != tuple(size):
+            image = cv2.resize(image, tuple(size), interpolation=cv2.INTER_AREA)
+        frames.append(_ImageFrame(image, path))
+    return frames
 
 
 def _run_lighting(args: argparse.Namespace, names: List[str]) -> List[Dict[str, Any]]:

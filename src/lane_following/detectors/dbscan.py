@@ -1,10 +1,15 @@
 """Lane Line classification with DBSCAN lane detector (paper section VI-4).
 
-1. Canny edges of the mask (optional) and probabilistic Hough segments, filtered on slope (near
-   horizontal segments are dropped).
+1. Probabilistic Hough segments of the mask's run centres (``hough_thin``, default: the middle pixel of
+   each horizontal run, one pixel a row per marking, a third of the Hough time of Canny edges; the vote
+   threshold is halved since Canny gives two edges a marking), or of its Canny edges or the mask itself as
+   the REU node did; filtered on slope (near horizontal segments are dropped) and on length
+   (``min_segment_length_px``: the short steep pieces at the ends of a shallow bar).
 2. Short segments are extended about their midpoint so that the dashes of the centre line join.
-3. The segments are drawn into a blank image and a downsampled subset of their pixels is clustered by
-   scikit-learn's ``DBSCAN(eps, min_samples)``.
+3. Points every ``sample_step_px`` along the segments inside the image, one per ``sample_step_px`` cell
+   (overlapping segments add no duplicates), at most ``max_points`` (``point_source = segments``, default),
+   or, as the REU node did, the segments drawn into a blank image and a downsampled subset of their pixels
+   (``raster``). They are clustered by scikit-learn's ``DBSCAN(eps, min_samples)``, brute force.
 4. The two clusters (with at least ``min_cluster_points``) reaching nearest the bottom of the image, i.e.
    directly in front of the vehicle, are the lane lines (``line_pair = nearest_bottom``, the paper); or
    (``line_pair = innermost``) the innermost cluster on each side of the centre column, and only the
@@ -57,6 +62,7 @@ class DbscanConfig(ConfigBase):
     min_abs_slope: float = cfg_field(0.5, 0.0, 100.0)
     extension_factor: float = cfg_field(2.0, 1.0, 5.0)
     extension_max_length_px: int = cfg_field(100, 0, 2000)
+    min_segment_length_px: int = cfg_field(25, 0, 1000)
     point_source: str = cfg_field("segments")
     sample_step_px: float = cfg_field(4.0, 1.0, 100.0)
     line_thickness_px: int = cfg_field(2, 1, 10)
@@ -127,7 +133,7 @@ class DbscanDetector(LaneDetector):
         votes = (cfg.hough_threshold + 1) // 2 if cfg.hough_thin else cfg.hough_threshold
         raw = common.hough_segments(self.hough_input(image), cfg.hough_rho_px, cfg.hough_theta_deg,
                                     votes, cfg.min_line_length_px, cfg.max_line_gap_px)
-        kept = common.filter_segments(raw, cfg.min_line_length_px, cfg.min_abs_slope)
+        kept = common.filter_segments(raw, max(cfg.min_line_length_px, cfg.min_segment_length_px), cfg.min_abs_slope)
         return raw, common.extend_segments(kept, cfg.extension_factor, cfg.extension_max_length_px)
 
     def points(self, segs: np.ndarray, shape: Tuple[int, int]) -> np.ndarray:
