@@ -88,16 +88,20 @@ def _as_buffer(data: Any) -> np.ndarray:
     return arr.astype(np.uint8)
 
 
-def image_to_array(msg: Any) -> np.ndarray:
+def image_to_array(msg: Any, copy: bool = True) -> np.ndarray:
     """Decode a ``sensor_msgs/Image`` into its native layout.
 
     Args:
         msg: an object with ``height``, ``width``, ``encoding``, ``is_bigendian``,
             ``step`` (bytes per row, >= width * channels * bytes per channel; rows may be
             padded) and ``data`` (exactly ``step * height`` bytes).
+        copy: True: a new C-contiguous array that never aliases ``msg.data``. False: for
+            8-bit encodings, a view on ``msg.data`` without any copy (read-only when the data
+            is ``bytes``, as rospy delivers it; rows strided when padded); the nodes use this,
+            since the frame is only read and a 640x480 bgr8 copy is 0.9 MB a frame. 16-bit
+            encodings are always converted (byte order).
 
     Returns:
-        A new C-contiguous array that does not share memory with ``msg.data``:
         ``(H, W, 3) uint8`` for bgr8/rgb8/8UC3 (channel order as encoded),
         ``(H, W, 4) uint8`` for bgra8/rgba8, ``(H, W) uint8`` for mono8/8UC1,
         ``(H, W) uint16`` (native byte order) for mono16/16UC1.
@@ -125,8 +129,10 @@ def image_to_array(msg: Any) -> np.ndarray:
     if buf.size != step * height:
         raise ImageFormatError("len(data) = %d but step * height = %d * %d = %d"
                                % (buf.size, step, height, step * height))
-    # Slicing off the row padding and copying in one go gives a contiguous array that never aliases msg.data.
-    rows = np.array(buf.reshape(height, step)[:, :row_bytes], dtype=np.uint8, order="C", copy=True)
+    rows = buf.reshape(height, step)[:, :row_bytes]
+    if copy or itemsize != 1:
+        # Slicing off the row padding and copying in one go gives a contiguous array that never aliases msg.data.
+        rows = np.array(rows, dtype=np.uint8, order="C", copy=True)
     if itemsize == 2:
         wire = np.dtype(">u2") if big_endian else np.dtype("<u2")
         # astype to the native uint16 swaps the bytes exactly when the wire order differs from the host's.
@@ -136,16 +142,17 @@ def image_to_array(msg: Any) -> np.ndarray:
     return rows.reshape(height, width, channels)
 
 
-def image_to_bgr(msg: Any) -> np.ndarray:
+def image_to_bgr(msg: Any, copy: bool = True) -> np.ndarray:
     """Decode a ``sensor_msgs/Image`` into ``(H, W, 3) uint8`` BGR.
 
     Colour encodings are reordered (alpha dropped); mono8 is replicated into three
-    channels; mono16/16UC1 is scaled to 8 bits by ``>> 8`` first.
+    channels; mono16/16UC1 is scaled to 8 bits by ``>> 8`` first. With ``copy`` False a
+    bgr8/8UC3 image is a read-only view on ``msg.data`` (see :func:`image_to_array`).
 
     Raises:
         ImageFormatError: see :func:`image_to_array`.
     """
-    arr = image_to_array(msg)
+    arr = image_to_array(msg, copy=copy)
     encoding = msg.encoding
     if encoding in ("bgr8", "8UC3"):
         return arr
@@ -154,16 +161,17 @@ def image_to_bgr(msg: Any) -> np.ndarray:
     return cv2.cvtColor(_mono_to_8(arr), cv2.COLOR_GRAY2BGR)
 
 
-def image_to_mono8(msg: Any) -> np.ndarray:
+def image_to_mono8(msg: Any, copy: bool = True) -> np.ndarray:
     """Decode a ``sensor_msgs/Image`` into ``(H, W) uint8`` grey.
 
     Colour encodings use OpenCV's luma weights (0.299 R + 0.587 G + 0.114 B);
-    mono16/16UC1 keeps the high byte (``>> 8``).
+    mono16/16UC1 keeps the high byte (``>> 8``). With ``copy`` False a mono8/8UC1 image is
+    a read-only view on ``msg.data`` (see :func:`image_to_array`).
 
     Raises:
         ImageFormatError: see :func:`image_to_array`.
     """
-    arr = image_to_array(msg)
+    arr = image_to_array(msg, copy=copy)
     encoding = msg.encoding
     if encoding in _TO_GRAY:
         return cv2.cvtColor(arr, _TO_GRAY[encoding])

@@ -255,3 +255,31 @@ def test_compressed_malformed_raises(msg):
 
 def test_image_format_error_is_value_error():
     assert issubclass(ImageFormatError, ValueError)
+
+
+@pytest.mark.parametrize("encoding", sorted(ENCODINGS))
+@pytest.mark.parametrize("pad", (0, 3))
+def test_view_decode_equals_the_copy_and_shares_the_buffer_for_8_bit(encoding, pad):
+    arr = _sample(encoding, seed=3)
+    msg = _padded_msg(arr, encoding, pad)
+    view = image_to_array(msg, copy=False)
+    np.testing.assert_array_equal(view, image_to_array(msg))
+    buf = np.frombuffer(msg.data, np.uint8)
+    if ENCODINGS[encoding][1] == np.uint8:
+        assert np.shares_memory(view, buf) and not view.flags.writeable  # bytes: nothing can write the frame
+    else:
+        assert not np.shares_memory(view, buf)  # 16-bit: byte order converted, always a copy
+    assert not np.shares_memory(image_to_array(msg), buf)
+
+
+def test_view_decode_feeds_opencv_and_the_converters():
+    bgr = _sample("bgr8", h=6, w=9, seed=4)
+    msg = _padded_msg(bgr, "bgr8", 5)
+    view = image_to_bgr(msg, copy=False)
+    assert np.shares_memory(view, np.frombuffer(msg.data, np.uint8))
+    np.testing.assert_array_equal(cv2.medianBlur(view, 3), cv2.medianBlur(bgr, 3))
+    np.testing.assert_array_equal(image_to_mono8(msg, copy=False), cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY))
+    mono = _sample("mono8", seed=5)
+    mono_msg = _padded_msg(mono, "mono8", 0)
+    assert np.shares_memory(image_to_mono8(mono_msg, copy=False), np.frombuffer(mono_msg.data, np.uint8))
+    np.testing.assert_array_equal(image_to_mono8(mono_msg, copy=False), mono)

@@ -247,6 +247,19 @@ def finite(*values: float) -> bool:
     return all(isinstance(v, (int, float)) and math.isfinite(v) for v in values)
 
 
+def set_cv_threads(threads: int) -> None:
+    """``cv2.setNumThreads`` for this node, chosen per node (see each node's ``CV_THREADS``).
+
+    OpenCV's default pool has one thread per core. On the small ROI images of the pipeline (640x264) a
+    parallel call costs more in waking and joining threads than it saves, and the pipeline's nodes run
+    concurrently on the same few cores, each already keeping a core busy; one thread per node avoids the
+    oversubscription.
+    """
+    import cv2
+
+    cv2.setNumThreads(int(threads))
+
+
 def has_subscribers(pub: rospy.Publisher) -> bool:
     return pub.get_num_connections() > 0
 

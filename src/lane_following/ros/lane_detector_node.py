@@ -47,10 +47,20 @@ from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstim
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.msg import UlcCmd
-from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg, safe_timer, stamp_to_sec
+from lane_following.ros.common import (
+    ReconfigureBridge,
+    freeze_gc,
+    has_subscribers,
+    image_msg,
+    safe_timer,
+    set_cv_threads,
+    stamp_to_sec,
+)
 from lane_following.ros.lane_msgs import estimate_to_msg, model_to_msg
 
 ODOM_TIMEOUT = 0.5  # s: without odom for this long the tracker moves by the commanded speed
+
+CV_THREADS = 1  # Hough, contours and dilation on the 640x264 mask: under 1 ms on one core; see set_cv_threads
 
 
 class LaneDetectorNode:
@@ -174,7 +184,8 @@ class LaneDetectorNode:
 
     def _on_image(self, msg: Image) -> None:
         try:
-            gray = image_to_mono8(msg)
+            # A read-only view on the message's bytes: detectors never modify their input (contract test).
+            gray = image_to_mono8(msg, copy=False)
         except ImageFormatError as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: dropped frame (%d so far): %s" % (self.dropped, exc))
@@ -238,6 +249,7 @@ class LaneDetectorNode:
 
 def main() -> None:
     rospy.init_node("lane_detector")
+    set_cv_threads(CV_THREADS)
     LaneDetectorNode()
     freeze_gc()
     rospy.spin()

@@ -61,10 +61,14 @@ class PreprocessorNode:
 
 
 def _to_bgr_or_mono(msg: Image) -> Any:
-    """Mono encodings stay single-channel (no needless colour conversion); the rest become BGR."""
+    """Mono encodings stay single-channel (no needless colour conversion); the rest become BGR.
+
+    bgr8 and mono8 frames are read-only views on the message's bytes (no 0.9 MB copy a frame): the
+    Preprocessor only reads its input, and its first step is a crop (a view) to the ROI.
+    """
     if msg.encoding.lower() in ("mono8", "8uc1", "mono16", "16uc1"):
-        return image_to_mono8(msg)
-    return image_to_bgr(msg)
+        return image_to_mono8(msg, copy=False)
+    return image_to_bgr(msg, copy=False)
 
 
 def main() -> None:
