@@ -348,38 +348,52 @@ def _inlier_filter(segs: np.ndarray, df: np.ndarray, line_level: np.ndarray, df_
 
 
 def _merge_parallel(segs: np.ndarray, tol_px: float, angle_deg: float = 6.0) -> np.ndarray:
-    """Greedy merge of near-duplicate segments (the two flanks of one line), longest first."""
-    if len(segs) < 2:
+    """Greedy merge of near-duplicate segments (the two flanks of one line), longest first.
+
+    Each segment, longest first, merges into the first kept segment that is parallel (within
+    ``angle_deg``), within ``tol_px`` across and overlapping it along (to within ``tol_px``), which grows
+    to cover both; otherwise it is kept. The test against all kept segments is one vectorised step per
+    segment (a Python loop over pairs took ~40 % of DeepLSD's post-processing on a full frame).
+    """
+    n = len(segs)
+    if n < 2:
         return segs
+    segs = np.asarray(segs, np.float64)
     order = np.argsort(-np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]), kind="stable")
-    kept = []  # type: List[np.ndarray]
+    kept = np.empty((n, 4), np.float64)
+    count = 0
     cos_tol = math.cos(math.radians(angle_deg))
     for i in order:
-        s = segs[i].copy()
-        merged = False
-        for k, base in enumerate(kept):
-            a, b = base[0:2], base[2:4]
-            u = b - a
-            lu = float(np.hypot(u[0], u[1]))
-            if lu < 1e-9:
-                continue
-            u = u / lu
-            v = s[2:4] - s[0:2]
-            lv = float(np.hypot(v[0], v[1]))
-            if lv < 1e-9 or abs(float(np.dot(u, v)) / lv) < cos_tol:
-                continue
-            rel = np.stack([s[0:2] - a, s[2:4] - a])
-            along = rel @ u
-            across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
-            overlap = min(along.max(), lu) - max(along.min(), 0.0)
-            if across.max() <= tol_px and overlap > -tol_px:
-                lo, hi = min(0.0, along.min()), max(lu, along.max())
-                kept[k] = np.concatenate([a + lo * u, a + hi * u])
-                merged = True
-                break
-        if not merged:
-            kept.append(s)
-    return np.asarray(kept, np.float64).reshape(-1, 4)
+        s = segs[i]
+        v = s[2:4] - s[0:2]
+        lv = float(np.hypot(v[0], v[1]))
+        if lv < 1e-9 or count == 0:
+            kept[count] = s
+            count += 1
+            continue
+        a, b = kept[:count, 0:2], kept[:count, 2:4]
+        u = b - a
+        lu = np.hypot(u[:, 0], u[:, 1])
+        ok = lu >= 1e-9
+        u = u / np.where(ok, lu, 1.0)[:, None]
+        ok &= np.abs(u[:, 0] * v[0] + u[:, 1] * v[1]) / lv >= cos_tol
+        r1, r2 = s[0:2] - a, s[2:4] - a  # (K, 2) each: the segment's ends relative to each kept start
+        al1, al2 = r1[:, 0] * u[:, 0] + r1[:, 1] * u[:, 1], r2[:, 0] * u[:, 0] + r2[:, 1] * u[:, 1]
+        ac1, ac2 = np.abs(r1[:, 0] * u[:, 1] - r1[:, 1] * u[:, 0]), np.abs(r2[:, 0] * u[:, 1] - r2[:, 1] * u[:, 0])
+        amin, amax = np.minimum(al1, al2), np.maximum(al1, al2)
+        overlap = np.minimum(amax, lu) - np.maximum(amin, 0.0)
+        ok &= (np.maximum(ac1, ac2) <= tol_px) & (overlap > -tol_px)
+        hits = np.flatnonzero(ok)
+        if len(hits) == 0:
+            kept[count] = s
+            count += 1
+            continue
+        k = int(hits[0])
+        lo, hi = min(0.0, float(amin[k])), max(float(lu[k]), float(amax[k]))
+        ak, uk = kept[k, 0:2].copy(), u[k]
+        kept[k, 0:2] = ak + lo * uk
+        kept[k, 2:4] = ak + hi * uk
+    return kept[:count].copy()
 
 
 # --------------------------------------------------------------------------
