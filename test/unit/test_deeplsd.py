@@ -549,3 +549,53 @@ def test_cli_train_and_bench(tmp_path, capsys) -> None:
     assert main(["bench-deeplsd", "--frames", "1"]) == 0
     text = capsys.readouterr().out
     assert "p50_ms" in text and "640x480 full frame" in text and "ROI rows 216-480" in text
+
+
+def _merge_parallel_pairwise(segs, tol_px, angle_deg=6.0):
+    """The pairwise reference of deeplsd._merge_parallel (its first, loop-per-pair version)."""
+    if len(segs) < 2:
+        return segs
+    order = np.argsort(-np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]), kind="stable")
+    kept = []
+    cos_tol = math.cos(math.radians(angle_deg))
+    for i in order:
+        s = segs[i].copy()
+        for k, base in enumerate(kept):
+            a, b = base[0:2], base[2:4]
+            u = b - a
+            lu = float(np.hypot(u[0], u[1]))
+            if lu < 1e-9:
+                continue
+            u = u / lu
+            v = s[2:4] - s[0:2]
+            lv = float(np.hypot(v[0], v[1]))
+            if lv < 1e-9 or abs(float(np.dot(u, v)) / lv) < cos_tol:
+                continue
+            rel = np.stack([s[0:2] - a, s[2:4] - a])
+            along = rel @ u
+            across = np.abs(rel[:, 0] * u[1] - rel[:, 1] * u[0])
+            if across.max() <= tol_px and min(along.max(), lu) - max(along.min(), 0.0) > -tol_px:
+                kept[k] = np.concatenate([a + min(0.0, along.min()) * u, a + max(lu, along.max()) * u])
+                break
+        else:
+            kept.append(s)
+    return np.asarray(kept, np.float64).reshape(-1, 4)
+
+
+def test_merge_parallel_equals_the_pairwise_merge() -> None:
+    from lane_following.detectors.deeplsd import _merge_parallel
+
+    rng = np.random.default_rng(7)
+    for trial in range(200):
+        n = int(rng.integers(0, 50))
+        base = rng.uniform(0, 200, (max(n // 3, 1), 4))
+        segs = np.concatenate([base + rng.normal(0, rng.choice([0.2, 1.0, 3.0]), base.shape) for _ in range(3)])[:n]
+        if trial % 5 == 0 and n:
+            segs[0, 2:4] = segs[0, 0:2]  # a zero-length segment
+        got, want = _merge_parallel(segs, 1.5), _merge_parallel_pairwise(segs, 1.5)
+        assert got.shape == want.shape, trial
+        np.testing.assert_allclose(got, want, atol=1e-9)
+    flanks = np.array([[0, 0, 0, 100], [1, 10, 1, 120], [50, 0, 50, 100]], np.float64)
+    merged = _merge_parallel(flanks, 1.5)
+    assert len(merged) == 2  # the two flanks of the line at x = 0..1 became one, reaching 0..120
+    assert merged[:, [1, 3]].max() == pytest.approx(120.0, abs=0.1)
