@@ -53,10 +53,17 @@ def load_module(ref: str, path: str, name: str) -> types.ModuleType:
 
 
 def old_detector(ref: str, name: str, setting: str) -> Any:
+    import lane_following.detectors as package
+
     common = load_module(ref, "src/lane_following/detectors/common.py", "_ref_common")
-    mod = load_module(ref, "src/lane_following/detectors/%s.py" % name, "_ref_" + name)
-    if hasattr(mod, "common"):
-        mod.common = common
+    # The old module's `from lane_following.detectors import common` (and what it reads from it at import
+    # time) must get the old common.
+    mine = package.common
+    package.common = common  # type: ignore[attr-defined]
+    try:
+        mod = load_module(ref, "src/lane_following/detectors/%s.py" % name, "_ref_" + name)
+    finally:
+        package.common = mine  # type: ignore[attr-defined]
     cls = next(v for v in vars(mod).values()
                if isinstance(v, type) and getattr(v, "name", None) == name and v.__module__ == mod.__name__)
     mapping = {}

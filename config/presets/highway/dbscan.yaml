@@ -24,7 +24,7 @@ lane_detector:
   min_line_length_px: 8
   # ... so no extra length limit: min_line_length_px alone decides.
   min_segment_length_px: 0
-  # a 15-25 px dash sampled every 6 px gives fewer than min_cluster_points (10) points; 3 px keeps them.
+  # a 10-30 px dash sampled every 6 px gives 2-5 points, at or under min_cluster_points (5); 3 px keeps them.
   sample_step_px: 3.0
   max_line_gap_px: 20
   percent_downsample: 20.0
