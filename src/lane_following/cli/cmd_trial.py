@@ -64,6 +64,9 @@ def register(sub: Any) -> None:
     s.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     s.add_argument("--processes", type=int_range(1, 64), default=2, help="worker processes (default 2: both cores)")
+    s.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
+                   help="run the trials on this Dask distributed scheduler's workers instead of the local pool "
+                        "(the workers need this package installed; pip install 'dask[distributed]')")
     s.set_defaults(func=run_study_cmd)
 
     d = sub.add_parser("demo", help="the quick-start: a default trial (DBSCAN, both lanes, embedded course)",
@@ -257,10 +260,11 @@ def run_study_cmd(args: Any) -> int:
         from tqdm import tqdm
 
         bar = tqdm(total=n_jobs, desc="study trials", file=sys.stderr)
-        results = run_study(plan, processes=args.processes, progress=lambda n, total: bar.update(1))
+        results = run_study(plan, processes=args.processes, progress=lambda n, total: bar.update(1),
+                            scheduler=args.scheduler)
         bar.close()
     except ImportError:  # pragma: no cover
-        results = run_study(plan, processes=args.processes)
+        results = run_study(plan, processes=args.processes, scheduler=args.scheduler)
     path = write_report(results, plan, args.out)
     with open(path) as fh:
         print(fh.read())

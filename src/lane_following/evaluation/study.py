@@ -9,7 +9,8 @@
   the replica and the procedural families of ``sim.road``; open routes are driven to their end).
 - Fig. 11 (speed and acceleration over one lap) and Fig. 12 (yaw rate over one lap) as PNG.
 
-Trials are independent, so they run in a process pool (both cores of the target laptop-class machine).
+Trials are independent, so they run in a process pool (both cores of the target laptop-class machine), or on
+the workers of a Dask distributed cluster (``run_study(scheduler=...)``, ``lanefollow study --scheduler``).
 """
 from __future__ import annotations
 
@@ -94,12 +95,25 @@ def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
 
 
 def run_study(plan: StudyPlan, processes: int = 2,
-              progress: Optional[Callable[[int, int], None]] = None) -> List[Tuple[str, TrialSetup, TrialResult]]:
-    """Run every trial of the plan (in ``processes`` worker processes; 1 = in this process)."""
+              progress: Optional[Callable[[int, int], None]] = None,
+              scheduler: Optional[Any] = None) -> List[Tuple[str, TrialSetup, TrialResult]]:
+    """Run every trial of the plan.
+
+    Args:
+        processes: worker processes of the local pool (1 = in this process); unused with ``scheduler``.
+        scheduler: a Dask distributed scheduler address (``tcp://HOST:PORT``) or a ``distributed.Client``:
+            the trials run on its workers, which need only this package installed (each trial is a pure
+            function of its setup and preset; ``dask[distributed]`` is imported only here).
+
+    Returns:
+        ``(kind, setup, result)`` per trial, in plan order whatever ran where or finished first.
+    """
     jobs = plan_jobs(plan)
-    results = []  # type: List[Tuple[str, TrialSetup, TrialResult]]
-    # Longest jobs first keeps both workers busy until the end.
+    # Longest jobs first keeps every worker busy until the end.
     order = sorted(range(len(jobs)), key=lambda i: -_cost(jobs[i][1]))
+    if scheduler is not None:
+        return _run_distributed(jobs, order, scheduler, progress)
+    results = []  # type: List[Tuple[str, TrialSetup, TrialResult]]
     if processes <= 1:
         for n, i in enumerate(order):
             results.append(_job(jobs[i]))
@@ -114,7 +128,33 @@ def run_study(plan: StudyPlan, processes: int = 2,
                 results.append(res)
                 if progress:
                     progress(n + 1, len(jobs))
-    return results
+    return _in_plan_order(jobs, results)
+
+
+def _in_plan_order(jobs: Sequence[Tuple[str, TrialSetup, Dict[str, Any]]],
+                   results: Sequence[Tuple[str, TrialSetup, TrialResult]]) -> List[Tuple[str, TrialSetup, TrialResult]]:
+    rank = {(kind, setup): i for i, (kind, setup, _) in enumerate(jobs)}
+    return sorted(results, key=lambda r: rank[(r[0], r[1])])
+
+
+def _run_distributed(jobs: Sequence[Tuple[str, TrialSetup, Dict[str, Any]]], order: Sequence[int], scheduler: Any,
+                     progress: Optional[Callable[[int, int], None]]) -> List[Tuple[str, TrialSetup, TrialResult]]:
+    from distributed import Client, as_completed
+
+    client = scheduler if isinstance(scheduler, Client) else Client(str(scheduler))
+    try:
+        client.run(_worker_init)  # one BLAS/OpenMP/torch thread per worker, as in the local pool
+        # pure=False: two equal setups (none in a plan) would still be two trials.
+        futures = [client.submit(_job, jobs[i], pure=False, priority=len(order) - n) for n, i in enumerate(order)]
+        results = []  # type: List[Tuple[str, TrialSetup, TrialResult]]
+        for n, fut in enumerate(as_completed(futures)):
+            results.append(fut.result())
+            if progress:
+                progress(n + 1, len(jobs))
+    finally:
+        if client is not scheduler:
+            client.close()
+    return _in_plan_order(jobs, results)
 
 
 def _worker_init() -> None:
