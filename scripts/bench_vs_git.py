@@ -54,6 +54,7 @@ def load_module(ref: str, path: str, name: str) -> types.ModuleType:
 
 def old_detector(ref: str, name: str, setting: str) -> Any:
     import lane_following.detectors as package
+    import lane_following.detectors.common  # noqa: F401  (the package attribute swapped below)
 
     common = load_module(ref, "src/lane_following/detectors/common.py", "_ref_common")
     # The old module's `from lane_following.detectors import common` (and what it reads from it at import
