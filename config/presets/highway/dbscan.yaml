@@ -19,6 +19,10 @@ preprocessor:
   # A dash 12 m ahead is a short stub in a dash camera's shallow view (length/width ~3): 5 drops it.
   adaptive_min_elongation: 3.0
 lane_detector:
+  # Canny edges, not the run centres (the cfg default): on the 763 real frames of `lanefollow road-check` the run
+  # centres gave 95.0 % TWO_LINES but 33 instead of 24 centre outliers in 740 clip frames (far dashes of a few
+  # pixels carry more Hough votes on two edges). Speed matters less here than on the course camera.
+  hough_thin: false
   # Far dashes are 10-30 px long on 480-720 px high frames: fewer votes, shorter segments, smaller clusters.
   hough_threshold: 10
   min_line_length_px: 8
