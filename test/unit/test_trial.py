@@ -117,6 +117,28 @@ def test_study_plan_and_summary_without_running(kmeans_lap) -> None:
     assert "Table I" in md and "| outer | 1 / 1 |" in md
 
 
+def test_study_seeds_repeat_the_table_cells_and_report_the_spread(kmeans_lap) -> None:
+    import dataclasses
+
+    plan = StudyPlan(algorithms=("kmeans",), lanes=("outer",), laps=1, conditions=(), top_speeds={}, seed=4,
+                     seeds=3)
+    jobs = plan_jobs(plan)
+    assert [(k, s.seed) for k, s, _ in jobs] == [("table", 4), ("table_seed", 5), ("table_seed", 6)]
+    outcomes = [kmeans_lap, dataclasses.replace(kmeans_lap, attempts=2),
+                dataclasses.replace(kmeans_lap, attempts=5, completed=False)]
+    summary = summarize([(k, s, r) for (k, s, _), r in zip(jobs, outcomes)], plan)
+    st = summary["seeds"]["kmeans"]["outer"]
+    assert st["seeds"] == [4, 5, 6] and st["attempts"] == {"1": 1, "2": 1, "failed": 1}
+    assert math.isclose(st["completed_share"], 2.0 / 3.0)
+    cte = kmeans_lap.to_dict()["mean_abs_cte_m"]
+    assert st["mean_abs_cte_m"][0] == pytest.approx(cte) and st["mean_abs_cte_m"][1] == pytest.approx(0.0, abs=1e-12)
+    assert summary["table"]["kmeans"]["outer"]["attempts"] == 1  # Table I itself: the first seed
+    md = markdown_report(summary)
+    assert "over 3 seeds (seed 4 on)" in md and "| kmeans | outer | 1: 1, 2: 1, failed: 1 | 67% |" in md
+    assert "## Table I over" not in markdown_report(summarize([(k, s, kmeans_lap) for k, s, _ in jobs[:1]],
+                                                   dataclasses.replace(plan, seeds=1)))
+
+
 def test_every_algorithm_has_a_preset_with_valid_values() -> None:
     from lane_following.control.controller import VehicleControllerConfig
     from lane_following.detectors import DETECTORS

@@ -64,6 +64,9 @@ def register(sub: Any) -> None:
     s.add_argument("--latency-ms", type=LATENCY_MS, default=None,
                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
     s.add_argument("--processes", type=int_range(1, 64), default=2, help="worker processes (default 2: both cores)")
+    s.add_argument("--seeds", type=int_range(1, 1000), default=1,
+                   help="run each Table I cell (paper's speeds) with seeds --seed .. --seed + N - 1; the report gives "
+                        "the attempts distribution and mean +- std (default 1)")
     s.add_argument("--scheduler", metavar="tcp://HOST:PORT", default=None,
                    help="run the trials on this Dask distributed scheduler's workers instead of the local pool "
                         "(the workers need this package installed; pip install 'dask[distributed]')")
@@ -242,7 +245,8 @@ def run_study_cmd(args: Any) -> int:
                      top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
                      conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),
                      condition_laps=args.condition_laps, courses=_courses(args.courses),
-                     reduce_speed_step=args.reduce_speed, min_speed=args.min_speed)
+                     reduce_speed_step=args.reduce_speed, min_speed=args.min_speed,
+                     seeds=args.seeds)
     if args.no_top_speed:
         plan = replace(plan, top_speeds={})
     elif args.outer_speeds or args.inner_speeds:

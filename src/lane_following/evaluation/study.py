@@ -52,6 +52,7 @@ class StudyPlan:
     presets: Dict[str, Dict[str, Any]] = field(default_factory=dict)
     reduce_speed_step: float = 0.0  # m/s: Table I re-runs a failed attempt this much slower (0 = same speed)
     min_speed: float = 0.5  # m/s: the floor of those re-runs
+    seeds: int = 1  # the Table I trials (paper's speeds) run with seeds seed .. seed + seeds - 1
 
 
 def _job(args: Tuple[str, TrialSetup, Dict[str, Any]]) -> Tuple[str, TrialSetup, TrialResult]:
@@ -80,6 +81,10 @@ def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
         for lane in plan.lanes:
             jobs.append(("table", replace(base, lane=lane, reduce_speed_step=plan.reduce_speed_step,
                                           min_speed=plan.min_speed), preset))
+            for k in range(1, max(1, int(plan.seeds))):
+                jobs.append(("table_seed", replace(base, lane=lane, seed=plan.seed + k,
+                                                   reduce_speed_step=plan.reduce_speed_step,
+                                                   min_speed=plan.min_speed), preset))
             for v in plan.top_speeds.get(lane, ()):
                 if v > DEFAULT_SPEED[lane] + 1e-9:  # the paper's speed itself is the Table I run
                     jobs.append(("top_speed", replace(base, lane=lane, speed=v, attempts=1, laps=plan.top_speed_laps,
@@ -186,10 +191,14 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
     top = {}  # type: Dict[str, Dict[str, Any]]
     cond = {}  # type: Dict[str, Dict[str, bool]]
     courses = {}  # type: Dict[str, Dict[str, Dict[str, Any]]]
+    per_seed = {}  # type: Dict[str, Dict[str, List[Dict[str, Any]]]]
     for kind, setup, res in results:
         alg = setup.algorithm
-        if kind == "table":
-            table.setdefault(alg, {})[setup.lane] = res.to_dict()
+        if kind in ("table", "table_seed"):
+            d = res.to_dict()
+            per_seed.setdefault(alg, {}).setdefault(setup.lane, []).append(dict(d, seed=setup.seed))
+            if kind == "table":
+                table.setdefault(alg, {})[setup.lane] = d
         elif kind == "top_speed":
             top.setdefault(alg, {}).setdefault(setup.lane, {})[setup.lane_speed()] = res.completed
         elif kind == "course":
@@ -216,7 +225,8 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
                     break
             top_speed[alg][lane] = best
     skipped = {c: why for c, why in ((c, course_lanes(c, plan.seed)[1]) for c in plan.courses) if why}
-    return {"table": table, "top_speed": top_speed, "conditions": cond, "courses": courses,
+    return {"table": table, "seeds": _seed_stats(per_seed), "top_speed": top_speed, "conditions": cond,
+            "courses": courses,
             "courses_skipped": skipped,
             "top_speed_grid": {lane: [v for v in plan.top_speeds.get(lane, ())
                                       if v > DEFAULT_SPEED.get(lane, 0.0) + 1e-9] for lane in plan.lanes},
@@ -224,7 +234,34 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
                      "reduce_speed_step": plan.reduce_speed_step, "min_speed": plan.min_speed,
                      "attempts": plan.attempts, "course": plan.course, "seed": plan.seed,
                      "top_speed_laps": plan.top_speed_laps, "condition_laps": plan.condition_laps,
-                     "conditions": list(plan.conditions), "courses": list(plan.courses)}}
+                     "conditions": list(plan.conditions), "courses": list(plan.courses),
+                     "seeds": int(plan.seeds)}}
+
+
+def _mean_std(values: Sequence[Optional[float]]) -> Optional[Tuple[float, float]]:
+    vals = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    if not vals:
+        return None
+    return float(np.mean(vals)), float(np.std(vals))
+
+
+def _seed_stats(per_seed: Mapping[str, Mapping[str, Sequence[Dict[str, Any]]]]) -> Dict[str, Dict[str, Any]]:
+    """Per algorithm and lane, over the seeds of the Table I trials: the attempts distribution (``"failed"``
+    for trials that never completed), the completed share, mean and std of lap time and |CTE|."""
+    out = {}  # type: Dict[str, Dict[str, Any]]
+    for alg, lanes in per_seed.items():
+        for lane, rows in lanes.items():
+            rows = sorted(rows, key=lambda r: r["seed"])
+            dist = {}  # type: Dict[str, int]
+            for r in rows:
+                key = str(r["attempts"]) if r["completed"] else "failed"
+                dist[key] = dist.get(key, 0) + 1
+            out.setdefault(alg, {})[lane] = {
+                "seeds": [r["seed"] for r in rows], "attempts": dist,
+                "completed_share": float(np.mean([bool(r["completed"]) for r in rows])),
+                "mean_lap_time_s": _mean_std([r["mean_lap_time_s"] for r in rows]),
+                "mean_abs_cte_m": _mean_std([r["mean_abs_cte_m"] for r in rows])}
+    return out
 
 
 def _fmt(v: Any, nd: int = 2) -> str:
@@ -260,6 +297,20 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
                 ours += " at %g m/s" % d["final_speed"]  # the reduced speed that succeeded
             cells.append("%s / %s" % (ours, PAPER_TABLE_I.get(a, {}).get(lane, "-")))
         out.append("| %s | %s |" % (lane, " | ".join(cells)))
+    if int(plan.get("seeds", 1)) > 1:
+        out += ["", "## Table I over %d seeds (seed %d on): attempts distribution, mean +- std"
+                % (plan["seeds"], plan["seed"]), "",
+                "| algorithm | lane | attempts needed (count) | completed | mean lap s | mean abs CTE m |",
+                "|---|---|---|---|---|---|"]
+        for a in algs:
+            for lane in lanes:
+                st = summary.get("seeds", {}).get(a, {}).get(lane)
+                if st is None:
+                    continue
+                dist = ", ".join("%s: %d" % (k, v) for k, v in sorted(st["attempts"].items()))
+                ms = ["-" if v is None else "%.3f +- %.3f" % v for v in (st["mean_lap_time_s"], st["mean_abs_cte_m"])]
+                out.append("| %s | %s | %s | %.0f%% | %s | %s |" % (a, lane, dist, 100 * st["completed_share"],
+                                                                   ms[0], ms[1]))
     out += ["", "## Trials at the paper's speeds", "",
             "| algorithm | lane | speed m/s | completed | mean lap s | mean abs CTE m | max abs CTE m | "
             "frame ms p50 | frame ms p99 | speed std | yaw-rate std | yaw-rate deriv RMS | counter-steer peaks |",
