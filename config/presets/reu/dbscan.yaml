@@ -12,6 +12,9 @@ preprocessor:
   canny_enable: true  # Canny on (in the preprocessor: the detector runs Hough on its edges)
 lane_detector:
   canny_enable: false  # Hough on the preprocessed (Canny) image itself
+  hough_thin: false  # the original's Hough input (not the run centres of this package's default)
+  point_source: raster  # the original's points: the segments drawn, a share of their pixels
+  min_segment_length_px: 0  # no length limit beyond min_line_length_px
   hough_threshold: 20  # pin: Hough threshold 20
   min_line_length_px: 10  # pin: min length 10
   max_line_gap_px: 10  # pin: max gap 10
