@@ -785,6 +785,37 @@ class Extraction:
     paint_frac: float
 
 
+def working_paint_mask(image: np.ndarray, map_info: Any, config: ExtractConfig
+                       ) -> Tuple[np.ndarray, float, float, float]:
+    """The white-paint mask of a top-down map at the working resolution (``config.work_ppm`` at most).
+
+    Returns:
+        ``(mask, sx, sy, wppm)``: the ``(h, w) uint8`` mask, the photo pixels per working pixel in x and y,
+        and the working resolution (px/m).
+
+    Raises:
+        ValueError: not an ``(H, W, 3) uint8`` image.
+        ExtractionError: no white paint.
+    """
+    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError("image must be (H, W, 3) uint8 BGR")
+    h, w = image.shape[:2]
+    ppm = map_info.pixels_per_meter
+    scale = min(1.0, config.work_ppm / ppm)
+    if scale < 1.0:
+        ww, wh = max(8, int(round(w * scale))), max(8, int(round(h * scale)))
+        work = cv2.resize(image, (ww, wh), interpolation=cv2.INTER_AREA)
+        sx, sy = w / float(ww), h / float(wh)
+    else:
+        work, sx, sy = image, 1.0, 1.0
+    wppm = ppm / (0.5 * (sx + sy))
+    mask = white_paint_mask(work, wppm, config)
+    if not np.any(mask):
+        raise ExtractionError("no white paint found (min_lightness=%d, min_contrast=%d, max_chroma=%.0f)" % (
+            config.min_lightness, config.min_contrast, config.max_chroma))
+    return mask, sx, sy, wppm
+
+
 def extract_from_image(image: np.ndarray, map_info: MapInfo,
                        config: ExtractConfig = ExtractConfig()) -> Extraction:
     """Extract both lanes' centrelines from a top-down photo of the course.
@@ -801,23 +832,9 @@ def extract_from_image(image: np.ndarray, map_info: MapInfo,
         ValueError: malformed image.
         ExtractionError: the paint does not form the expected three nested loops.
     """
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError("image must be (H, W, 3) uint8 BGR")
+    mask, sx, sy, wppm = working_paint_mask(image, map_info, config)
     h, w = image.shape[:2]
-    ppm = map_info.pixels_per_meter
-    scale = min(1.0, config.work_ppm / ppm)
-    if scale < 1.0:
-        ww, wh = max(8, int(round(w * scale))), max(8, int(round(h * scale)))
-        work = cv2.resize(image, (ww, wh), interpolation=cv2.INTER_AREA)
-        sx, sy = w / float(ww), h / float(wh)
-    else:
-        work, sx, sy = image, 1.0, 1.0
-    wppm = ppm / (0.5 * (sx + sy))
-    mask = white_paint_mask(work, wppm, config)
     paint_frac = float(np.count_nonzero(mask)) / mask.size
-    if paint_frac == 0.0:
-        raise ExtractionError("no white paint found (min_lightness=%d, min_contrast=%d, max_chroma=%.0f)" % (
-            config.min_lightness, config.min_contrast, config.max_chroma))
     strokes_px = trace_strokes(skeletonize(mask), spur_px=config.spur_m * wppm)
     chains = link_strokes(strokes_px, wppm, config)
 

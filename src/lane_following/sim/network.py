@@ -43,7 +43,7 @@ from lane_following.sim.extract import (
     signed_area,
     skeletonize,
     trace_strokes,
-    white_paint_mask,
+    working_paint_mask,
 )
 from lane_following.sim.mapfile import MapInfo
 
@@ -210,22 +210,7 @@ def trace_lines(image: np.ndarray, map_info: MapInfo, config: ExtractConfig = Ex
         ValueError: a malformed image.
         ExtractionError: no white paint.
     """
-    if not isinstance(image, np.ndarray) or image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
-        raise ValueError("image must be (H, W, 3) uint8 BGR")
-    h, w = image.shape[:2]
-    ppm = map_info.pixels_per_meter
-    scale = min(1.0, config.work_ppm / ppm)
-    if scale < 1.0:
-        ww, wh = max(8, int(round(w * scale))), max(8, int(round(h * scale)))
-        work = cv2.resize(image, (ww, wh), interpolation=cv2.INTER_AREA)
-        sx, sy = w / float(ww), h / float(wh)
-    else:
-        work, sx, sy = image, 1.0, 1.0
-    wppm = ppm / (0.5 * (sx + sy))
-    mask = white_paint_mask(work, wppm, config)
-    if not np.any(mask):
-        raise ExtractionError("no white paint found (min_lightness=%d, min_contrast=%d, max_chroma=%.0f)"
-                              % (config.min_lightness, config.min_contrast, config.max_chroma))
+    mask, sx, sy, wppm = working_paint_mask(image, map_info, config)
     # Cross marks (stop lines, 0.3 m bars) are wider than lane lines (0.12 m): paint farther than half of
     # cross_mark_width_m from the background (distance transform) seeds them; the seeds grown back over the paint,
     # with a margin, are removed before tracing, so a stop line touching a line leaves a short gap in it (bridged
