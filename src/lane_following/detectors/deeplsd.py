@@ -78,7 +78,7 @@ MIN_NET_SIDE_PX = 8  # three 2x poolings need at least this many pixels per side
 #: "common_row" = each cluster's least-squares line x(y) at the mean centroid row, averaged (the centroids of
 #: a dashed and a solid line sit at different rows, which biases the literal mean).
 CENTRE_MODES = ("centroid", "common_row")
-SIDE_SLOPE = 0.2  # |dx/dy| above which a single line's lean (not its position) tells which side it is
+SIDE_SLOPE = common.SIDE_SLOPE  # |dx/dy| above which a single line's lean (not its position) tells which side it is
 
 
 @dataclass(frozen=True)
