@@ -19,7 +19,9 @@ Publishes (mode twist):
 Publishes (both):
     ~status (std_msgs/String): JSON of :class:`~lane_following.control.controller.ControllerStatus`
         (reason, detail, input fault, enable state, good-frame share, ...) every STATUS_PERIOD s and at
-        every change of the safety reason.
+        every change of the safety reason;
+    ~command_stamp (std_msgs/Header): after the commands computed from a lane estimate, that estimate's
+        header (the camera frame's stamp), only while subscribed (the simulator's synchronous mode).
 Parameters (cfg/VehicleController.cfg, dynamic_reconfigure): drive_on, mode, speed, speed_limit,
     sensitivity, steering_ratio, max_road_wheel_angle_deg, steering_wheel_velocity_deg, stale_timeout,
     no_lines_timeout, good_window_s, min_good_share, min_confidence, max_lane_offset, heartbeat_period,
@@ -42,7 +44,7 @@ from typing import Any, Optional
 
 import rospy
 from geometry_msgs.msg import Twist
-from std_msgs.msg import Bool, Empty, String
+from std_msgs.msg import Bool, Empty, Header, String
 
 from lane_following.cfg import VehicleControllerConfig as VehicleControllerCfgType
 from lane_following.control.controller import (
@@ -88,6 +90,9 @@ class VehicleControllerNode:
         self.pub_disable = rospy.Publisher("vehicle/disable", Empty, queue_size=1, latch=False)
         self.pub_twist = rospy.Publisher("cmd_vel", Twist, queue_size=1)
         self.pub_status = rospy.Publisher("~status", String, queue_size=5)
+        # After the commands for a lane estimate: that estimate's (camera frame's) stamp. The simulator's
+        # synchronous mode waits for it; a latency tool can pair frames and commands with it.
+        self.pub_command_stamp = rospy.Publisher("~command_stamp", Header, queue_size=5)
         self._timer: Any = None
         self._last_time: Optional[float] = None
         self._status_at: Optional[float] = None
@@ -147,6 +152,8 @@ class VehicleControllerNode:
             model = self._models.get((msg.header.stamp.secs, msg.header.stamp.nsecs))
             self._send(self.core.on_lane_center(est, stamp_to_sec(msg.header.stamp), now, stale=bool(msg.stale),
                                                 midx=msg.midx, line_count=msg.line_count, model=model))
+            if self.pub_command_stamp.get_num_connections() > 0:
+                self.pub_command_stamp.publish(Header(stamp=msg.header.stamp, frame_id=msg.header.frame_id))
 
     def _on_estop(self, msg: Bool) -> None:
         with self._lock:

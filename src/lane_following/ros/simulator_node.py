@@ -13,21 +13,27 @@ Publishes:
     vehicle/gps/fix (sensor_msgs/NavSatFix) at ``gps_rate``; odom (nav_msgs/Odometry) + TF map -> base_link;
     sim/truth (lane_following/SimTruth) at 50 Hz: cross-track error, laps, departures.
 Parameters (cfg/Simulator.cfg, dynamic_reconfigure): vehicle, DBW, sensor and scenario values.
-    A change of any value but ``real_time_factor`` restarts the scenario.
+    A change of any value but ``real_time_factor`` and the ``sync`` group restarts the scenario.
+Synchronous mode (``sync_to_controller``, on /clock only): after each camera frame the simulated clock runs on
+    for ``sync_latency`` and then stops until the controller answers that frame on ``sync_topic``
+    (``std_msgs/Header`` with the frame's stamp, published by ``vehicle_controller`` after its commands), or
+    ``sync_timeout`` s of wall time pass. The closed loop then sees the same pipeline latency however loaded the
+    machine is; with no publisher on ``sync_topic`` (no controller yet) it does not wait.
 """
 from __future__ import annotations
 
+import collections
 import math
 import threading
 import time
-from typing import Any, Optional
+from typing import Any, Deque, Optional
 
 import rospy
 from geometry_msgs.msg import TransformStamped, Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, Imu, NavSatFix
-from std_msgs.msg import Bool, Empty
+from std_msgs.msg import Bool, Empty, Header
 
 from lane_following.cfg import SimulatorConfig as SimulatorCfgType
 from lane_following.msg import SimTruth, SteeringCmd, SteeringReport, UlcCmd, UlcReport
@@ -35,6 +41,8 @@ from lane_following.ros.common import ReconfigureBridge, freeze_gc, image_msg
 from lane_following.sim.world import Simulator, SimulatorConfig, make_course
 
 REPORT_RATE = 50.0  # Hz, as the real DBW's reports
+
+NOT_RESTARTING = ("real_time_factor", "sync_to_controller", "sync_latency", "sync_timeout", "sync_topic")
 
 
 def _yaw_quaternion(yaw: float) -> Any:
@@ -70,6 +78,13 @@ class SimulatorNode:
             rospy.logwarn("simulator: tf2_ros unavailable, no TF published")
         self._enabled_last: Optional[bool] = None
         self._next_report = 0.0
+        # synchronous mode: frames published and not yet answered (stamps), the newest answer, and its topic
+        self._sync_cond = threading.Condition()
+        self._pending: Deque[Any] = collections.deque()
+        self._answered: Any = None
+        self._sync_sub: Any = None
+        self._sync_sub_topic: Optional[str] = None
+        self._sync_warned = False
         self.bridge = ReconfigureBridge(SimulatorCfgType, [SimulatorConfig], self._on_config)
         rospy.Subscriber("vehicle/steering_cmd", SteeringCmd, self._on_steering, queue_size=5)
         rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, self._on_ulc, queue_size=5)
@@ -83,8 +98,9 @@ class SimulatorNode:
         with self._lock:
             old = self.config
             self.config = config
-            if old is not None and old.replace(real_time_factor=config.real_time_factor) == config:
-                return  # only the speed-up changed: keep driving
+            self._sync_subscribe(config)
+            if old is not None and old.replace(**{k: getattr(config, k) for k in NOT_RESTARTING}) == config:
+                return  # only the speed-up or the synchronous mode changed: keep driving
             key = (config.course, config.seed)
             if key != self._course_key:
                 self._course = make_course(config.course, seed=config.seed)
@@ -93,6 +109,65 @@ class SimulatorNode:
             self._next_report = 0.0
             rospy.loginfo("simulator: %s, lane %s, conditions [%s], start s=%.1f m", config.course, config.lane,
                           ",".join(self.sim.condition_names) or "clear", config.start_s)
+
+    # -- synchronous mode ----------------------------------------------------------------------
+    def _sync_subscribe(self, config: SimulatorConfig) -> None:
+        if config.sync_to_controller and not self.use_sim_time:
+            rospy.logwarn("simulator: sync_to_controller needs /use_sim_time (a wall clock cannot be stopped); off")
+        topic = config.sync_topic if (config.sync_to_controller and self.use_sim_time) else None
+        if topic == self._sync_sub_topic:
+            return
+        if self._sync_sub is not None:
+            self._sync_sub.unregister()
+            self._sync_sub = None
+        self._sync_sub_topic = topic
+        with self._sync_cond:
+            self._pending.clear()
+        if topic:
+            self._sync_sub = rospy.Subscriber(topic, Header, self._on_answer, queue_size=20)
+            rospy.loginfo("simulator: synchronous mode on %s (latency %.3f s, timeout %.1f s)",
+                          rospy.resolve_name(topic), config.sync_latency, config.sync_timeout)
+
+    def _on_answer(self, msg: Header) -> None:
+        with self._sync_cond:
+            if self._answered is None or msg.stamp > self._answered:
+                self._answered = msg.stamp
+            while self._pending and self._pending[0] <= self._answered:
+                self._pending.popleft()
+            self._sync_cond.notify_all()
+
+    def _sync_wait(self, sim_now: Any, config: SimulatorConfig) -> None:
+        """Block (outside the simulator lock) while the oldest unanswered frame is ``sync_latency`` old."""
+        sub = self._sync_sub
+        if sub is None:
+            return
+        with self._sync_cond:
+            if not self._pending:
+                return
+            oldest = self._pending[0]
+            if (sim_now - oldest).to_sec() < config.sync_latency - 1e-9:
+                return
+            if sub.get_num_connections() == 0:  # nobody answers (no controller yet): do not wait
+                self._pending.clear()
+                return
+            deadline = time.monotonic() + config.sync_timeout
+            while self._pending and self._pending[0] == oldest and not rospy.is_shutdown():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    self._pending.popleft()
+                    if not self._sync_warned:
+                        rospy.logwarn("simulator: no answer to the frame stamped %.3f within sync_timeout %.1f s; "
+                                      "stepping on (logged once)", oldest.to_sec(), config.sync_timeout)
+                        self._sync_warned = True
+                    break
+                self._sync_cond.wait(min(left, 0.1))
+
+    def _sync_frame(self, stamp: Any) -> None:
+        if self._sync_sub is None:
+            return
+        with self._sync_cond:
+            if self._answered is None or stamp > self._answered:
+                self._pending.append(stamp)
 
     # -- commands ------------------------------------------------------------------------------
     def _with_sim(self, fn: Any) -> None:
@@ -131,6 +206,11 @@ class SimulatorNode:
         t_wall = time.monotonic()
         warned = False
         while not rospy.is_shutdown():
+            config, sim = self.config, self.sim
+            if sim is not None and config is not None:
+                waited = time.monotonic()
+                self._sync_wait(self._stamp(sim), config)
+                t_wall += time.monotonic() - waited  # a wait for the controller is not time to catch up
             with self._lock:
                 config, sim = self.config, self.sim
                 if sim is None or config is None:
@@ -183,6 +263,7 @@ class SimulatorNode:
             frame = sim.render()
             img = image_msg(frame, "bgr8")
             img.header.stamp, img.header.frame_id = stamp, "camera"
+            self._sync_frame(stamp)
             self.pub_image.publish(img)
             self.pub_info.publish(self._camera_info(sim, img.header))
         if sim.t >= self._next_report:

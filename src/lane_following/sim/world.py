@@ -85,6 +85,11 @@ class SimulatorConfig(ConfigBase):
     real_time_factor: float = cfg_field(1.0, 0.1, 100.0)
     sim_rate: float = cfg_field(100.0, 10.0, 1000.0)
     seed: int = cfg_field(0, 0, 2147483647)
+    # sync (only the node uses these: the lock-step trial is synchronous by construction)
+    sync_to_controller: bool = cfg_field(False)
+    sync_latency: float = cfg_field(0.03, 0.0, 1.0)
+    sync_timeout: float = cfg_field(2.0, 0.05, 60.0)
+    sync_topic: str = cfg_field("vehicle_controller/command_stamp")
 
     def check(self) -> None:
         if self.default_steering_wheel_velocity > self.max_steering_wheel_velocity:
