@@ -1,5 +1,6 @@
 <launch>
-  <!-- The original REU code's entry point, with its arguments: one car, everything under its namespace.
+  <!-- The original REU code's entry point, with its arguments and defaults: one car, everything under its
+       namespace (lane_following.launch with the original's defaults).
        roslaunch lane_following follow_lane_one_car.launch                                   # robot1, simulator
        roslaunch lane_following follow_lane_one_car.launch vehicle_namespace:=actor2 vehicle:=dbw lane_name:=northbound
        roslaunch lane_following follow_lane_one_car.launch lane_detector:=lsrl preset:=course measure_comfort:=true
@@ -23,41 +24,13 @@
   <arg name="bag_prefix" default="$(env HOME)/lane_follow_comfort"/>  <!-- rosbag record -o prefix -->
   <arg name="gps_topic" default="vehicle/gps/fix"/>    <!-- NavSatFix (the Piksi's fix on the car) -->
   <arg name="imu_topic" default="vehicle/imu/data_raw"/>  <!-- sensor_msgs/Imu -->
-  <arg name="dbw_driver_launch" default=""/>        <!-- e.g. $(find dbw_polaris_can)/launch/dbw.launch; empty = none -->
-  <arg name="rqt_reconfigure" default="false"/>     <!-- start rqt_reconfigure (needs a display) -->
+  <!-- the Dataspeed driver on the car and rqt_reconfigure, as the original: each only where it is installed
+       (auto), or required (true), or not at all (false) -->
+  <arg name="dbw_driver" default="$(eval 'auto' if vehicle == 'dbw' else 'false')"/>
+  <arg name="dbw_driver_launch" default="dbw_polaris_can/launch/dbw.launch"/>  <!-- PACKAGE/path or absolute -->
+  <arg name="rqt_reconfigure" default="auto"/>
+  <arg name="real_time_factor" default="1.0"/>
+  <arg name="sync" default="false"/>                <!-- the simulator waits for the controller (/use_sim_time) -->
 
-  <arg name="lane" value="$(eval {'northbound': 'inner', 'eastbound': 'outer'}.get(lane_name, lane_name))"/>
-  <arg name="preset_file" value="$(eval preset if preset.endswith(('.yaml', '.yml')) else
-       find('lane_following') + '/config/presets/' + preset + '/' + lane_detector + '.yaml')"/>
-
-  <group ns="$(arg vehicle_namespace)">
-    <!-- TF inside the namespace too, so two cars never share a frame tree -->
-    <remap from="/tf" to="tf"/>
-    <remap from="/tf_static" to="tf_static"/>
-    <include file="$(find lane_following)/launch/lane_following.launch">
-      <arg name="vehicle" value="$(arg vehicle)"/>
-      <arg name="lane_detector" value="$(arg lane_detector)"/>
-      <arg name="lane" value="$(arg lane)"/>
-      <arg name="course" value="$(arg course)"/>
-      <arg name="condition" value="$(arg condition)"/>
-      <arg name="mode" value="$(arg mode)"/>
-      <arg name="vehicle_namespace" value="vehicle"/>  <!-- relative: the DBW topics under this car -->
-      <arg name="camera_source" value="$(arg camera_source)"/>
-      <arg name="preset" value="$(arg preset_file)"/>
-    </include>
-    <!-- After the preset: the launch argument wins over the preset's preprocessor_mode -->
-    <param if="$(eval preprocessor != '')" name="preprocessor/preprocessor_mode" value="$(arg preprocessor)"/>
-
-    <group if="$(arg measure_comfort)">
-      <node pkg="lane_following" type="comfort_metrics" name="comfort_metrics" required="true">
-        <remap from="gps/fix" to="$(arg gps_topic)"/>
-        <remap from="imu/data" to="$(arg imu_topic)"/>
-      </node>
-      <!-- what `lanefollow comfort` reads: the node's scalars plus the raw fixes and IMU -->
-      <node pkg="rosbag" type="record" name="comfort_recorder"
-            args="-o $(arg bag_prefix) comfort/velocity comfort/acceleration comfort/yaw_rate $(arg gps_topic) $(arg imu_topic)"/>
-    </group>
-    <include if="$(eval dbw_driver_launch != '')" file="$(arg dbw_driver_launch)"/>
-    <node if="$(arg rqt_reconfigure)" pkg="rqt_reconfigure" type="rqt_reconfigure" name="rqt_reconfigure"/>
-  </group>
+  <include file="$(find lane_following)/launch/lane_following.launch" pass_all_args="true"/>
 </launch>

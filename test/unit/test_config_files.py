@@ -192,6 +192,16 @@ def _expand(text: str, args: Dict[str, str], depth: int = 0) -> Iterator[Tuple[s
     """Every value ``text`` takes: ``$(find lane_following)`` = the repo, ``$(arg X)`` = X's default, with
     ``lane_detector`` taking every algorithm. Yields ``(path, chosen args)``."""
     assert depth < 10, "recursive $(arg) in %r" % text
+    if text.startswith("$(eval ") and text.endswith(")"):
+        # the one $(eval) form of a rosparam file: a preset setting (every one under config/presets) or a file
+        expr = " ".join(text[len("$(eval "):-1].split())
+        settings = sorted(p.name for p in (CONFIG / "presets").iterdir() if p.is_dir())
+        for setting in settings:
+            for algorithm in ALGORITHMS:
+                names = {"preset": setting, "lane_detector": algorithm}
+                value = eval(expr, {"find": lambda package: str(REPO), "__builtins__": {}}, names)  # noqa: S307
+                yield value, names
+        return
     m = _SUBST.search(text)
     if m is None:
         yield text, {}
