@@ -504,3 +504,55 @@ def test_cli_table_and_config_override(sim_bag, capsys) -> None:
     out = capsys.readouterr().out
     assert rc == 0 and "| sim_circle | cw |" in out and "per lap" in out
     assert main(["comfort", "--set", "no_such_param=1", str(sim_bag[0])]) == 1
+
+
+# --------------------------------------------------------------------------
+# Motion onset and standstills inside a recording
+# --------------------------------------------------------------------------
+
+def _standing_then_driving(stop_at: float = None, stop_s: float = 20.0, seed: int = 3):
+    """60 s standing (GPS-derived speed noise 0.03-0.15 m/s with single spikes of 1-3 m/s), a 2 s ramp, then
+    two 100 m laps at 2.05 m/s counter-clockwise; optionally a standstill of ``stop_s`` at ``stop_at``."""
+    rng = np.random.default_rng(seed)
+    v_cruise, lap_m, t_stand, t_ramp = 2.05, 100.0, 60.0, 2.0
+    t_drive = 2 * lap_m / v_cruise
+    t_end = t_stand + t_ramp + t_drive + (stop_s if stop_at is not None else 0.0) + 5.0
+    t_v = np.arange(0.0, t_end, 1.0 / GPS_HZ)
+
+    def speed(t: np.ndarray) -> np.ndarray:
+        v = v_cruise * np.clip((t - t_stand) / t_ramp, 0.0, 1.0)
+        if stop_at is not None:
+            v = np.where((t >= stop_at) & (t < stop_at + stop_s), 0.0, v)
+        return np.where(t > t_end - 5.0, 0.0, v)
+
+    v = speed(t_v)
+    still = v == 0.0
+    v = v + np.where(still, rng.uniform(0.03, 0.15, t_v.size), 0.0)
+    spikes = np.flatnonzero(still)[::97][:12]  # a single-sample spike now and then while standing
+    v[spikes] = rng.uniform(1.0, 3.0, spikes.size)
+    t_imu = np.arange(0.0, t_end, 1.0 / IMU_HZ)
+    wz = speed(t_imu) * 2.0 * math.pi / lap_m * 0.9 + BIAS  # mostly turning left
+    return t_imu, wz, t_v, v
+
+
+def test_onset_needs_sustained_speed_not_a_noise_spike() -> None:
+    t_imu, wz, t_v, v = _standing_then_driving()
+    rep = analyze_signals(t_imu, wz, t_v, v)
+    # before: a 1-s mean above 0.3 m/s for 2 s opened the window in the standstill's noise and spikes
+    assert rep.motion_start_s == pytest.approx(60.0, abs=1.0)
+    assert rep.run.speed_mean == pytest.approx(2.05, abs=0.06)
+    old = analyze_signals(t_imu, wz, t_v, v, config=ComfortConfig(onset_speed=0.3, motion_min_duration_s=0.5))
+    assert old.motion_start_s < 50.0  # the old rule is fooled by these signals (so this test can fail)
+
+
+def test_a_long_standstill_inside_the_drive_is_not_driving() -> None:
+    t_imu, wz, t_v, v = _standing_then_driving(stop_at=100.0, stop_s=20.0)
+    rep = analyze_signals(t_imu, wz, t_v, v)
+    drive = 2.0 + 2 * 100.0 / 2.05  # the ramp and two laps, without the 20 s stop
+    # within 3 s: the 1 s smoothing blurs each edge of the stop and of the drive, and a noise spike inside the
+    # stop splits it for about a second
+    assert rep.duration_s == pytest.approx(drive, abs=3.0)
+    assert rep.run.speed_mean == pytest.approx(2.05, abs=0.06)
+    assert any("standstill" in n and "left out" in n for n in rep.quality.notes)
+    short = analyze_signals(t_imu, wz, t_v, v, config=ComfortConfig(max_stop_s=30.0))
+    assert short.duration_s == pytest.approx(drive + 20.0, abs=3.0)  # a stop shorter than max_stop_s counts

@@ -52,7 +52,9 @@ class ComfortConfig(ConfigBase):
     max_speed: float = cfg_field(20.0, 1.0, 1000.0)
     moving_speed: float = cfg_field(0.3, 0.01, 5.0)
     standstill_speed: float = cfg_field(0.1, 0.0, 5.0)
-    motion_min_duration_s: float = cfg_field(2.0, 0.0, 60.0)
+    onset_speed: float = cfg_field(0.5, 0.01, 5.0)
+    motion_min_duration_s: float = cfg_field(5.0, 0.0, 60.0)
+    max_stop_s: float = cfg_field(3.0, 0.1, 600.0)
     hold_ratio_min: float = cfg_field(1.5, 1.0, 5.0)
     hold_ratio_max: float = cfg_field(2.6, 1.0, 5.0)
     hold_search_samples: int = cfg_field(3, 1, 10)
@@ -231,7 +233,8 @@ class ComfortReport:
         laps: net yaw / 2 pi inside the motion window (None without IMU).
         direction: ``cw`` / ``ccw`` from the sign of the net yaw (None when below ``direction_min_yaw``).
         lane: ``inner`` (cw) or ``outer`` (ccw) on Lot H.
-        duration_s: length of the motion window, s. recording_s: length of the recording, s.
+        duration_s: driving time: the motion window less its standstills longer than ``max_stop_s``, s.
+        recording_s: length of the recording, s.
         motion_start_s, motion_end_s: motion window, s from the start of the recording.
         target_speed: the given target, else the run's median cruising speed, m/s.
         target_given: whether ``target_speed`` was given.
@@ -637,11 +640,20 @@ def _imu_quiet(t: np.ndarray, wz: np.ndarray, cfg: ComfortConfig) -> np.ndarray:
 def _motion_window(imu, spd, v_s, cfg: ComfortConfig, notes: List[str]) -> Optional[Tuple[float, float]]:
     """First to last sustained driving: from the smoothed speed, else from IMU activity."""
     if spd is not None:
-        runs = _long_runs(spd[0], v_s > cfg.moving_speed, cfg.motion_min_duration_s)
+        # Sustained speed opens the window: GPS noise and single spikes of a standing car (0.03-0.15 m/s, a
+        # spike now and then) never hold a 1-s mean above onset_speed for motion_min_duration_s. The window then
+        # reaches back / forward to where the speed crossed moving_speed around those runs.
+        runs = _long_runs(spd[0], v_s > cfg.onset_speed, cfg.motion_min_duration_s)
         if runs:
-            return float(spd[0][runs[0][0]]), float(spd[0][runs[-1][1] - 1])
+            moving = v_s > cfg.moving_speed
+            i0, i1 = runs[0][0], runs[-1][1] - 1
+            while i0 > 0 and moving[i0 - 1]:
+                i0 -= 1
+            while i1 < moving.size - 1 and moving[i1 + 1]:
+                i1 += 1
+            return float(spd[0][i0]), float(spd[0][i1])
         notes.append("the vehicle never drove (speed never above %.2f m/s for %.1f s)"
-                     % (cfg.moving_speed, cfg.motion_min_duration_s))
+                     % (cfg.onset_speed, cfg.motion_min_duration_s))
         return None
     if imu is not None:
         t, wz = imu
@@ -680,9 +692,9 @@ def _opt(x: float) -> Optional[float]:
     return float(x) if x is not None and math.isfinite(x) else None
 
 
-def _wstats(t: np.ndarray, x: np.ndarray) -> Tuple[float, float]:
-    """Time-weighted mean and std."""
-    w = sg.time_weights(t)
+def _wstats(t: np.ndarray, x: np.ndarray, w: Optional[np.ndarray] = None) -> Tuple[float, float]:
+    """Time-weighted mean and std (weights ``w`` given, or from ``t``)."""
+    w = sg.time_weights(t) if w is None else w
     if float(np.sum(w)) <= 0:
         w = np.ones_like(x)
     mean = float(np.sum(w * x) / np.sum(w))
@@ -698,9 +710,13 @@ class _Signals:
         self.sign = direction_sign
         self.spd = spd
         self.imu = imu
+        self.stops = []  # type: List[Tuple[float, float]]
         if spd is not None:
             tv, v = spd
             self.v_s = sg.moving_average(tv, v, cfg.speed_smoothing_s)
+            # standstills longer than max_stop_s: not driving (left out of the drive time and the metrics)
+            self.stops = [(float(tv[a]), float(tv[b - 1]))
+                          for a, b in _long_runs(tv, self.v_s < cfg.moving_speed, cfg.max_stop_s)]
             if tv.size >= 2:
                 self.t_a, self.a_s = sg.forward_difference(tv, self.v_s)
                 _, self.a_raw = sg.forward_difference(tv, v)
@@ -723,22 +739,37 @@ class _Signals:
                 else:
                     self.t_j = self.j_lat = ti[:0]
 
+    def _driving(self, t: np.ndarray) -> np.ndarray:
+        """True where ``t`` lies outside every long standstill."""
+        keep = np.ones(t.shape, dtype=bool)
+        for a, b in self.stops:
+            keep &= ~((t >= a) & (t <= b))
+        return keep
+
+    def stopped_s(self, ta: float, tb: float) -> float:
+        """Seconds of long standstill within [ta, tb]."""
+        return float(sum(max(0.0, min(b, tb) - max(a, ta)) for a, b in self.stops))
+
     def segment(self, ta: float, tb: float, target: Optional[float]) -> SegmentMetrics:
         cfg = self.cfg
-        out = {"duration_s": float(tb - ta)}  # type: Dict[str, Any]
+        out = {"duration_s": float(tb - ta) - self.stopped_s(ta, tb)}  # type: Dict[str, Any]
         if self.spd is not None:
             tv, v = self.spd
-            m = (tv >= ta) & (tv <= tb)
-            if np.count_nonzero(m) >= 2:
-                mean, std = _wstats(tv[m], v[m])
+            mw = (tv >= ta) & (tv <= tb)
+            # weights from the whole window, then the standstills dropped: a sample after a stop must not
+            # carry the stop's duration
+            w = sg.time_weights(tv[mw])
+            keep = self._driving(tv[mw])
+            tk, vk, w = tv[mw][keep], v[mw][keep], w[keep]
+            if tk.size >= 2:
+                mean, std = _wstats(tk, vk, w)
                 out["speed_mean"], out["speed_std"] = mean, std
                 out["speed_cv"] = std / mean if mean > 0 else None
                 out["distance_m"] = sg.integrate_window(tv, v, ta, tb)
                 if target is not None:
-                    w = sg.time_weights(tv[m])
-                    on = np.abs(v[m] - target) <= cfg.target_tolerance_frac * target
+                    on = np.abs(vk - target) <= cfg.target_tolerance_frac * target
                     out["within_target_frac"] = float(np.sum(w[on]) / np.sum(w)) if np.sum(w) > 0 else None
-            ma = (self.t_a >= ta) & (self.t_a < tb)
+            ma = (self.t_a >= ta) & (self.t_a < tb) & self._driving(self.t_a)
             if np.any(ma):
                 a = np.abs(self.a_s[ma])
                 out["accel_rms"] = sg.rms(a)
@@ -746,10 +777,11 @@ class _Signals:
                 out["accel_raw_rms"] = sg.rms(self.a_raw[ma])
         if self.imu is not None:
             ti, wz = self.imu
-            m = (ti >= ta) & (ti <= tb)
+            mw = (ti >= ta) & (ti <= tb)
+            m = mw & self._driving(ti)
             if np.count_nonzero(m) >= 2:
-                out["yaw_rate_std"] = _wstats(ti[m], wz[m])[1]
-                md = (self.t_d >= ta) & (self.t_d < tb)
+                out["yaw_rate_std"] = _wstats(ti[m], wz[m], sg.time_weights(ti[mw])[m[mw]])[1]
+                md = (self.t_d >= ta) & (self.t_d < tb) & self._driving(self.t_d)
                 out["yaw_rate_deriv_rms"] = sg.rms(self.d_wz[md]) if np.any(md) else None
                 if self.sign is not None:
                     y = self.sign * self.wz_s[m]
@@ -768,7 +800,7 @@ class _Signals:
                         out["lat_accel_rms"] = sg.rms(a)
                         out["lat_accel_p95"] = float(np.percentile(a, 95))
                         out["lat_accel_max"] = float(np.max(a))
-                    mj = (self.t_j >= ta) & (self.t_j < tb)
+                    mj = (self.t_j >= ta) & (self.t_j < tb) & self._driving(self.t_j)
                     out["lat_jerk_rms"] = sg.rms(self.j_lat[mj]) if np.any(mj) else None
         for k, val in list(out.items()):
             if isinstance(val, float):
@@ -854,6 +886,11 @@ def _analyze(name: str, source: str, imu, spd, cfg: ComfortConfig, target_speed:
     proc = _Signals(imu, spd, cfg, sign)
     if window is not None:
         run = proc.segment(window[0], window[1], target)
+        inside = [(a, b) for a, b in proc.stops if b > window[0] and a < window[1]]
+        if inside:
+            notes.append("%d standstill(s) longer than %.1f s inside the drive (%.1f s in all) left out of the "
+                         "drive time and the metrics" % (len(inside), cfg.max_stop_s,
+                                                         proc.stopped_s(window[0], window[1])))
     else:
         run = SegmentMetrics(duration_s=0.0)
     per_lap = tuple(LapMetrics(k + 1, float(bounds[k] - t0), float(bounds[k + 1] - t0),
@@ -873,7 +910,7 @@ def _analyze(name: str, source: str, imu, spd, cfg: ComfortConfig, target_speed:
     return ComfortReport(
         name=name, source=source, laps=_opt(laps) if laps is not None else None, direction=direction,
         lane=LANE_OF_DIRECTION.get(direction) if direction else None,
-        duration_s=float(window[1] - window[0]) if window is not None else None,
+        duration_s=run.duration_s if window is not None else None,
         recording_s=float(rec[1] - rec[0]) if rec is not None else None,
         motion_start_s=float(window[0] - t0) if window is not None else None,
         motion_end_s=float(window[1] - t0) if window is not None else None,
