@@ -7,6 +7,8 @@ every published or subscribed topic but /rosout, /rosout_agg and /clock (simulat
 Also checks the argument mapping: lane_name northbound -> the inner lane, the preprocessor argument in the
 node's parameters.
 """
+import glob
+import os
 import sys
 import unittest
 
@@ -50,6 +52,14 @@ class TestVehicleNamespace(unittest.TestCase):
                   "vehicle/gps/fix", "vehicle/imu/data_raw", "comfort/velocity", "comfort/yaw_rate", "tf"):
             self.assertIn(NS + t, topics)
 
+        # measure_comfort records a bag: it is being written now (.active until the launch ends). The bags of
+        # earlier runs of this test are removed, so /tmp holds at most the last one.
+        prefix = rospy.get_param("~bag_prefix", "")
+        if prefix:
+            active = glob.glob(prefix + "_*.bag.active")
+            self.assertTrue(active, "comfort bag being recorded under %s_*.bag.active" % prefix)
+            for old in glob.glob(prefix + "_*.bag"):
+                os.remove(old)
         self.assertEqual(rospy.get_param(NS + "simulator/lane"), "inner")  # lane_name northbound
         self.assertEqual(rospy.get_param(NS + "preprocessor/preprocessor_mode"), "generic")
         self.assertEqual(rospy.get_param(NS + "lane_detector/algorithm"), "dbscan")

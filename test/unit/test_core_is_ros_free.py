@@ -9,6 +9,7 @@ only when the function does, so the source of every core module is also scanned
 from __future__ import annotations
 
 import ast
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -57,8 +58,14 @@ def test_there_are_core_modules() -> None:
     assert not any(n.startswith("lane_following.ros") for n in names)
 
 
+# The modules that are the DeepLSD network itself need torch (optional: see requirements-noetic.txt).
+TORCH_MODULES = ("lane_following.detectors.deeplsd_net", "lane_following.detectors.deeplsd_train")
+
+
 def test_core_modules_import_without_ros() -> None:
     names = core_module_names()
+    if importlib.util.find_spec("torch") is None:  # e.g. the Python 3.8 venv: every other module must import
+        names = [n for n in names if n not in TORCH_MODULES]
     proc = subprocess.run([sys.executable, "-c", BLOCKER] + names, cwd=str(REPO / "src"),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]

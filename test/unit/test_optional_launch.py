@@ -48,6 +48,7 @@ def test_malformed_targets_are_errors():
 
 
 def test_main_exit_codes_without_the_package(capsys):
+    pytest.importorskip("rospkg")  # ROS's own (Debian python3-rospkg); absent from the Python 3.8 test venv
     # this machine has no Dataspeed driver: auto skips (0), true refuses (2); roslaunch's __name:= args are ignored
     assert main(["--launch", "no_such_package_xyz/launch/x.launch", "--mode", "auto", "__name:=dbw_driver"]) == 0
     assert "skipped: package no_such_package_xyz is not installed" in capsys.readouterr().out

@@ -59,16 +59,38 @@ import os
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
-import torch
 
 from lane_following.detectors import common
 from lane_following.detectors.base import LaneDetector, LaneEstimate, LaneStatus, as_gray, register
-from lane_following.detectors.deeplsd_net import CheckpointError, DeepLSDNet, load_checkpoint
 from lane_following.params import ConfigBase, ConfigError, cfg_field
+
+if TYPE_CHECKING:  # torch is imported on first use: without it the other detectors, presets and cfgs still work
+    from lane_following.detectors.deeplsd_net import DeepLSDNet
+
+TORCH_HINT = ("DeepLSD needs PyTorch, which is not installed: pip install torch==2.13.0 (CPU; on Python 3.8 "
+              "torch 2.4.1+cpu from https://download.pytorch.org/whl/cpu); the other detectors do not need it")
+
+
+def _net_module() -> Any:
+    """``lane_following.detectors.deeplsd_net`` (imports torch); ImportError with :data:`TORCH_HINT` without it."""
+    try:
+        import torch  # noqa: F401
+    except ImportError as exc:
+        raise ImportError(TORCH_HINT) from exc
+    from lane_following.detectors import deeplsd_net
+
+    return deeplsd_net
+
+
+def _torch() -> Any:
+    _net_module()
+    import torch
+
+    return torch
 
 #: The bundled model, trained by ``lanefollow train-deeplsd`` (see deeplsd_train).
 PACKAGE_ROOT = Path(__file__).resolve().parents[3]
@@ -177,12 +199,13 @@ def load_model(weights: str = "") -> Tuple[DeepLSDNet, Dict[str, object]]:
     try:
         st = path.stat()
     except OSError:
-        raise CheckpointError("DeepLSD weights file not found: %s (weights=%r)" % (path, weights)) from None
+        raise _net_module().CheckpointError("DeepLSD weights file not found: %s (weights=%r)"
+                                            % (path, weights)) from None
     key = (str(path.resolve()), int(st.st_mtime_ns), int(st.st_size))
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is None:
-            hit = load_checkpoint(str(path))
+            hit = _net_module().load_checkpoint(str(path))
             _CACHE[key] = hit
         return hit
 
@@ -552,6 +575,7 @@ class DeepLsdDetector(LaneDetector):
     ASYNC = True  # the lane_detector node runs it in a worker thread on the newest frame only
 
     def __init__(self, config: Optional[DeepLsdConfig] = None) -> None:
+        _net_module()  # no torch: ImportError naming what to install, before any frame
         super().__init__(config)
         self._net = None  # type: Optional[DeepLSDNet]
         self._net_weights = None  # type: Optional[str]
@@ -591,6 +615,7 @@ class DeepLsdDetector(LaneDetector):
             CheckpointError: the weights cannot be loaded.
         """
         gray = as_gray(gray)
+        torch = _torch()
         cfg = self.config  # type: DeepLsdConfig  # type: ignore[assignment]
         if cfg.num_threads > 0 and torch.get_num_threads() != cfg.num_threads:
             torch.set_num_threads(int(cfg.num_threads))
