@@ -9,18 +9,20 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import torch
 
-from lane_following import synth
-from lane_following.detectors import DETECTORS, LaneStatus
-from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, join_line_clusters,
+# DeepLSD is the one detector that needs torch (no CPU wheel for Python 3.8 on PyPI): without it, skip all.
+torch = pytest.importorskip("torch", reason="DeepLSD needs torch")
+
+from lane_following import synth  # noqa: E402
+from lane_following.detectors import DETECTORS, LaneStatus  # noqa: E402
+from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, join_line_clusters,  # noqa: E402
                                               load_model, paint_filter, paint_image, same_line, segments_from_fields)
-from lane_following.detectors.deeplsd_net import (OFFICIAL_ARCH, CheckpointError, DeepLSDNet, NetArch,
+from lane_following.detectors.deeplsd_net import (OFFICIAL_ARCH, CheckpointError, DeepLSDNet, NetArch,  # noqa: E402
                                                   expected_keys, infer_arch, load_checkpoint, save_checkpoint)
-from lane_following.detectors.deeplsd_train import (TrainConfig, line_fields, points_to_segments_distance,
+from lane_following.detectors.deeplsd_train import (TrainConfig, line_fields, points_to_segments_distance,  # noqa: E402
                                                     segment_precision_recall, synth_line_polylines, train,
                                                     training_sample)
-from lane_following.params import ConfigError
+from lane_following.params import ConfigError  # noqa: E402
 
 TINY = NetArch((4, 4, 8, 8), 4)
 ROI_TOP = 216  # the preprocessor's default crop (rows 45%..100% of 480)

@@ -44,7 +44,12 @@ _AVAILABLE = {}  # type: dict  # name -> None (runs) or the reason it cannot run
 
 def make(name: str, config=None):
     """A detector that can run here, or skip (with the reason) when its resources are missing."""
-    det = create(name, config)
+    try:
+        det = create(name, config)
+    except Exception as exc:  # noqa: BLE001 - re-raised unless it is a missing resource (DeepLSD without torch)
+        if not _unavailable(exc):
+            raise
+        pytest.skip("%s cannot run here: %s" % (name, exc))
     if name not in _AVAILABLE:
         try:
             det.detect(np.zeros((F.ROI_HEIGHT, F.WIDTH), np.uint8))
@@ -158,7 +163,7 @@ def test_kmeans_holds_then_reset_forgets() -> None:
     np.zeros((10, 10, 4), np.uint8),  # four channels
 ], ids=["float32", "1d", "one_row", "bgra"])
 def test_bad_input_raises_value_error(name: str, bad: np.ndarray) -> None:
-    det = create(name)
+    det = make(name)
     with pytest.raises(ValueError):
         det.detect(bad)
 
@@ -175,7 +180,7 @@ def test_bgr_input_equals_mono_input(name: str) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_configure_rejects_another_detectors_config(name: str) -> None:
-    det = create(name)
+    det = make(name)
     other = next(DETECTORS[n].Config() for n in NAMES if DETECTORS[n].Config is not type(det.config))
     with pytest.raises(TypeError):
         det.configure(other)
