@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 
 from lane_following.control.controller import VehicleControllerConfig
@@ -29,7 +30,10 @@ ORIGINAL = {
         "preprocessor": {"preprocessor_mode": "generic", "crop_top_frac": 0.5, "blur_enable": False,
                          "threshold_mode": "fixed", "threshold_lower": 200},
         "lane_detector": {"warp_width_frac": 0.5, "hough_rho_px": 3.0, "hough_threshold": 20, "min_abs_slope": 1.5,
-                          "extension_factor": 1.5, "min_side_points": 10, "angle_law": "reu", "dead_band": 0.15},
+                          "extension_factor": 1.5, "min_side_points": 10, "angle_law": "reu", "dead_band": 0.15,
+                          "src_top_half_width_frac": 0.5, "src_bottom_half_width_frac": 1.54,
+                          "crop_lines_hor": 0.5, "crop_lines_ver": 0.5, "triangle_mask": True,
+                          "lookahead_frac": 0.75},
     },
     "kmeans": {
         "preprocessor": GENERIC,
@@ -89,3 +93,42 @@ def test_reu_presets_differ_from_ours_where_the_original_did() -> None:
     reu = VehicleControllerConfig.from_mapping(load_preset("dbscan", "reu")["vehicle_controller"])
     assert (ours.twist_law, reu.twist_law) == ("ours", "reu")
     assert ours.sensitivity != reu.sensitivity
+
+
+def test_lsrl_pers_quad_is_the_inverse_of_the_original_warp() -> None:
+    # The original warped the whole crop (rows x cols) onto a trapezoid (bottom edge int(0.17 cols) ..
+    # int(0.5 cols) - int(0.17 cols), output int(0.5 cols) wide): the output's bottom corners come from 1.54
+    # widths either side of the centre, its top corners from the crop's top corners.
+    import cv2
+
+    rows, cols = 240, 640
+    trap = np.float32([[0, 0], [320, 0], [320 - 108, rows], [108, rows]])
+    m = cv2.getPerspectiveTransform(np.float32([[0, 0], [cols, 0], [cols, rows], [0, rows]]), trap)
+    corners = cv2.perspectiveTransform(np.float32([[[0, 0], [320, 0], [320, rows], [0, rows]]]), np.linalg.inv(m))[0]
+    cfg = load_preset("lsrl", "reu")["lane_detector"]
+    half_bottom = (corners[2, 0] - corners[3, 0]) / 2.0 / (cols - 1)
+    assert cfg["src_bottom_half_width_frac"] == pytest.approx(half_bottom, abs=0.01)
+    assert corners[0, 0] == pytest.approx(0.0, abs=1e-3) and corners[1, 0] == pytest.approx(cols, abs=1e-3)
+
+
+def test_lsrl_fit_window_and_triangle_mask() -> None:
+    from lane_following.detectors.lsrl import LsrlDetector
+
+    pts = np.array([[10.0, 10.0], [160.0, 200.0], [300.0, 230.0], [160.0, 60.0]], np.float32)
+    # crop 0.5 / 0.5 of a 320 x 240 view: x in [80, 240], y in [120, 240]
+    inside = LsrlDetector.window_points(pts, (80.0, 240.0, 120.0, 240.0, None))
+    assert inside.tolist() == [[160.0, 200.0]]
+    # lines leaning left (m = dx/dy < 0): the upper-left triangle of the window, 60 px high, |m| * 60 wide
+    corner = np.array([[85.0, 125.0], [235.0, 125.0], [85.0, 200.0]], np.float32)
+    kept = LsrlDetector.window_points(corner, (80.0, 240.0, 120.0, 240.0, -0.8))
+    assert kept.tolist() == [[235.0, 125.0], [85.0, 200.0]]
+    kept = LsrlDetector.window_points(corner, (80.0, 240.0, 120.0, 240.0, 0.8))  # leaning right: upper right
+    assert kept.tolist() == [[85.0, 125.0], [85.0, 200.0]]
+
+
+def test_lsrl_reu_window_options_are_off_in_our_presets() -> None:
+    from lane_following.detectors.lsrl import LsrlConfig
+
+    for setting in ("course", "highway"):
+        cfg = LsrlConfig.from_mapping(load_preset("lsrl", setting).get("lane_detector", {}), strict=True)
+        assert (cfg.crop_lines_hor, cfg.crop_lines_ver, cfg.triangle_mask) == (1.0, 0.0, False)

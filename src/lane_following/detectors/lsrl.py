@@ -20,9 +20,16 @@
    on the same row, so the controller (either Twist law, or the DBW law) steers by ``s``; inside the
    dead-band the car drives straight. Optional segment extension (``extension_factor``, the original's
    1.5x) runs before the fit.
+7. Optionally, as the original bird's-eye node: only the line points inside a centred band of
+   ``crop_lines_hor`` of the width and below ``crop_lines_ver`` of the height are fitted (1.0 / 0.0 = off),
+   and with ``triangle_mask`` a triangle in the upper corner of that window is masked out, on the side the
+   previous frame's lines leaned to (mean slope ``m = dx/dy`` of the fitted lines, a missing side counting 0,
+   as the original): for ``m < 0`` the upper-left triangle (0, r/2), (-m r/2, 0), (0, 0), for ``m >= 0`` its
+   mirror image in the upper-right corner (``r`` the window's height).
 
 State (cleared by :meth:`LsrlDetector.reset`): the dynamic midpoint line ``x = m y + b`` and the lane
-width, in bird's-eye pixels, both updated on frames where both lines were fitted.
+width, in bird's-eye pixels, both updated on frames where both lines were fitted; the triangle mask's slope
+(updated on every frame with a line).
 """
 from __future__ import annotations
 
@@ -74,6 +81,9 @@ class LsrlConfig(ConfigBase):
     lane_width_frac: float = cfg_field(0.667, 0.05, 2.0)
     angle_law: str = cfg_field("centre")
     dead_band: float = cfg_field(0.15, 0.0, 1.0)
+    crop_lines_hor: float = cfg_field(1.0, 0.05, 1.0)
+    crop_lines_ver: float = cfg_field(0.0, 0.0, 0.95)
+    triangle_mask: bool = cfg_field(False)
 
     def check(self) -> None:
         name = type(self).__name__
@@ -120,6 +130,7 @@ class LsrlDetector(LaneDetector):
     def reset(self) -> None:
         self._midline = None  # type: Optional[Tuple[float, float]]
         self._lane_width = None  # type: Optional[float]  # bird's-eye px, measured on TWO_LINES frames
+        self._mask_slope = None  # type: Optional[float]  # triangle_mask: mean dx/dy of the last frame's lines
 
     # -- geometry -------------------------------------------------------------
 
@@ -172,7 +183,11 @@ class LsrlDetector(LaneDetector):
         seg_mid = 0.5 * (segs[:, 0:2] + segs[:, 2:4])
         is_left = seg_mid[:, 0] < mid_m * seg_mid[:, 1] + mid_b
         left_segs, right_segs = segs[is_left], segs[~is_left]
-        left_fit, right_fit = (self._fit_side(side) for side in (left_segs, right_segs))
+        window = self._fit_window(bw, bh)
+        left_fit, right_fit = (self._fit_side(side, window) for side in (left_segs, right_segs))
+        if cfg.triangle_mask and (left_fit is not None or right_fit is not None):
+            self._mask_slope = 0.5 * ((left_fit[0] if left_fit is not None else 0.0)
+                                      + (right_fit[0] if right_fit is not None else 0.0))
         mid_at_look = mid_m * y_look + mid_b
         # A line crossing to the wrong side of the midpoint at the look-ahead row is not that side's line.
         if left_fit is not None and left_fit[0] * y_look + left_fit[1] > mid_at_look:
@@ -226,9 +241,33 @@ class LsrlDetector(LaneDetector):
         midx = width / 2.0
         return midx + s * midx
 
-    def _fit_side(self, segs: np.ndarray) -> Optional[Tuple[float, float]]:
+    def _fit_window(self, bw: int, bh: int) -> Optional[Tuple[float, float, float, float, Optional[float]]]:
+        """``(x0, x1, y0, y1, mask_slope)`` of the fitted window (bird's-eye px), or None when it is all of it."""
+        cfg = self.config
+        slope = self._mask_slope if cfg.triangle_mask else None
+        if cfg.crop_lines_hor >= 1.0 and cfg.crop_lines_ver <= 0.0 and slope is None:
+            return None
+        half = 0.5 * cfg.crop_lines_hor * bw
+        return (bw / 2.0 - half, bw / 2.0 + half, cfg.crop_lines_ver * bh, float(bh), slope)
+
+    @staticmethod
+    def window_points(pts: np.ndarray, window: Tuple[float, float, float, float, Optional[float]]) -> np.ndarray:
+        """The points of ``(N, 2)`` ``pts`` inside the window and outside its triangle mask."""
+        x0, x1, y0, y1, slope = window
+        x, y = pts[:, 0], pts[:, 1]
+        keep = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        if slope is not None and slope != 0.0:
+            r2 = 0.5 * (y1 - y0)  # the triangle's height: half the window's
+            base = abs(slope) * r2  # and its width along the top edge
+            u = (x - x0) if slope < 0 else (x1 - x)  # distance from the masked corner's side
+            keep &= ~((u / base + (y - y0) / r2) <= 1.0)
+        return pts[keep]
+
+    def _fit_side(self, segs: np.ndarray, window=None) -> Optional[Tuple[float, float]]:
         """Least-squares ``x = m y + b`` through points sampled along one side's segments (None if too few)."""
         pts, _ = common.sample_segments(segs, SAMPLE_STEP_PX)
+        if window is not None and len(pts):
+            pts = self.window_points(pts, window)
         return common.fit_x_of_y(pts) if len(pts) >= self.config.min_side_points else None
 
     def _fallback(self, left_fit: Optional[Tuple[float, float]], right_fit: Optional[Tuple[float, float]],
@@ -260,6 +299,16 @@ class LsrlDetector(LaneDetector):
         common.draw_segments(top, left_segs, common.GREEN, 2)
         common.draw_segments(top, right_segs, common.RED, 2)
         common.draw_line_x_of_y(top, midline[0], midline[1], common.BLUE, 1)
+        window = self._fit_window(bw, bh)
+        if window is not None:  # the REU fit window (and its triangle mask, for the next frame)
+            x0, x1, y0, y1, slope = window
+            cv2.rectangle(top, (int(round(x0)), int(round(y0))), (int(round(x1)) - 1, int(round(y1)) - 1),
+                          common.ORANGE, 1)
+            if slope:
+                r2, base = 0.5 * (y1 - y0), abs(slope) * 0.5 * (y1 - y0)
+                xc = x0 if slope < 0 else x1
+                tri = np.array([[xc, y0 + r2], [xc + (base if slope < 0 else -base), y0], [xc, y0]])
+                cv2.polylines(top, [np.rint(tri).astype(np.int32)], True, common.ORANGE, 1)
         common.draw_row(top, y_look, common.CYAN, 1)
         if left is not None and right is not None:
             common.draw_line_x_of_y(top, left[0], left[1], common.YELLOW if found[0] else common.ORANGE, 2)
