@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The test command: setup (apt + pip + catkin build), lint, Python 3.8 check, rostests, unit tests.
+# The test command: setup (apt + pip + catkin build), lint, Python 3.8 syntax check, rostests, unit tests, and
+# the unit tests again on Python 3.8 where an interpreter exists.
 # Exits non-zero if any step fails; every step runs so one report shows all failures; pytest's summary
-# line comes last.
+# line (Python 3.8, then the main one above it) comes last.
 set -uo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$REPO"
@@ -39,6 +40,12 @@ step "unit tests (pytest)"
 PYTHONPATH="$REPO/src" "$PY" -m pytest -q -p no:cacheprovider test/unit
 rc=$?
 [ $rc -eq 0 ] || failed+=("pytest")
+
+step "unit tests on Python 3.8 (ROS Noetic's Python; skipped without a 3.8 interpreter)"
+# The ROS-free unit tests in .venv38 from requirements-noetic.txt (scripts/check_py38.sh finds the interpreter:
+# $LF_PYTHON38, python3.8 on PATH, or ~/.pyenv/versions/3.8.*). torch has no CPU wheel for 3.8 on PyPI: the
+# DeepLSD tests skip there, every other test runs.
+bash "$REPO/scripts/check_py38.sh" || failed+=("pytest-py38")
 if [ ${#failed[@]} -gt 0 ]; then
   echo "[check] FAILED: ${failed[*]}" >&2
   exit 1
