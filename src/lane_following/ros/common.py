@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import copy
 import math
+import threading
 import time
 import traceback
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Type
@@ -237,6 +238,66 @@ def safe_timer(period_s: float, body: Callable[[Any], None], on_error: Callable[
                 rospy.logfatal_throttle(1.0, "%s: safe-state handler failed: %s" % (rospy.get_name(), exc2))
 
     return rospy.Timer(rospy.Duration(period_s), _wrapped)
+
+
+class WallTicker:
+    """Calls ``body(None)`` every ``period_s`` s of wall time in one daemon thread; ``shutdown()`` stops it.
+
+    The drop-in for a wall-clock ``rospy.Timer`` on a fast timer that must be cheap: rospy's Timer builds a
+    ``TimerEvent`` and does ``genpy`` Time arithmetic and a ``rospy.sleep`` every tick (about 150-180 us of
+    CPU a tick on this project's machine, 1.5-1.8 % of a core at 100 Hz doing nothing), this loop waits on
+    ``time.sleep`` until the next tick of a fixed grid on ``time.monotonic`` (about 60 us a tick, mostly
+    the wake-up itself; ``Event.wait`` with a timeout cost about 120). ``shutdown`` takes effect at the
+    next tick. Ticks keep their phase; a late tick is not caught up with a burst (as rospy's Timer:
+    the next one is a period after the late one). Exceptions are handled as in :func:`safe_timer`.
+    Sim time (``/use_sim_time``) needs the ROS clock: :func:`heartbeat_timer` then uses ``safe_timer``.
+    """
+
+    def __init__(self, period_s: float, body: Callable[[Any], None], on_error: Callable[[BaseException], None],
+                 name: str = "wall_ticker") -> None:
+        if not period_s > 0.0:
+            raise ValueError("period_s must be > 0, got %r" % (period_s,))
+        self.period_s = float(period_s)
+        self._body = body
+        self._on_error = on_error
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        period, stop, clock, sleep = self.period_s, self._stop, time.monotonic, time.sleep
+        due = clock() + period
+        while True:
+            delay = due - clock()
+            if delay > 0.0:
+                sleep(delay)  # cheaper than Event.wait(timeout), which builds a lock per call
+            if stop.is_set() or rospy.is_shutdown():
+                return
+            try:
+                self._body(None)
+            except Exception as exc:  # noqa: BLE001 - any failure must end in a safe command
+                rospy.logerr_throttle(1.0, "%s: timer error: %s\n%s" % (rospy.get_name(), exc, traceback.format_exc()))
+                try:
+                    self._on_error(exc)
+                except Exception as exc2:  # noqa: BLE001
+                    rospy.logfatal_throttle(1.0, "%s: safe-state handler failed: %s" % (rospy.get_name(), exc2))
+            due += period
+            now = clock()
+            if due < now:  # fell behind (a loaded machine): the next tick a period from now, no burst
+                due = now + period
+
+    def shutdown(self) -> None:
+        self._stop.set()
+
+    def is_alive(self) -> bool:
+        return self._thread.is_alive()
+
+
+def heartbeat_timer(period_s: float, body: Callable[[Any], None], on_error: Callable[[BaseException], None]) -> Any:
+    """A :class:`WallTicker` on wall time, :func:`safe_timer` (a ``rospy.Timer`` on ``/clock``) on sim time."""
+    if rospy.rostime.is_wallclock():
+        return WallTicker(period_s, body, on_error, name="heartbeat")
+    return safe_timer(period_s, body, on_error)
 
 
 def stamp_to_sec(stamp: Any) -> float:

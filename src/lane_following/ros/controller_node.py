@@ -4,7 +4,8 @@ Subscribes:
     lane/center (lane_following/LaneCenter)
     lane/model (lane_following/LaneModel): the metric lane estimate of the same frame (same stamp), which the
         geometric steering laws (``steering_law`` pure_pursuit / curvature) steer on; the lane detector
-        publishes it just before its lane/center.
+        publishes it just before its lane/center. Subscribed only while such a law is set (the paper's law
+        does not use it, and the detector skips the model's fit while nobody listens).
     ~estop (std_msgs/Bool): optional e-stop input (latched per the cfg's ``estop_latch``); with
         ``estop_timeout`` > 0 its publisher must repeat its state: silence stops the car until re-arm.
     vehicle/dbw_enabled (std_msgs/Bool, latched by the DBW): confirms an enable (until then it is re-sent);
@@ -30,6 +31,7 @@ Parameters (cfg/VehicleController.cfg, dynamic_reconfigure): drive_on, mode, spe
 
 A command goes out at once for each LaneCenter; a timer at half the heartbeat period re-sends the
 setpoint whenever nothing went out for a heartbeat, so the gap never exceeds ``heartbeat_period``
+(on wall time a lean thread, :class:`~lane_following.ros.common.WallTicker`, not a ``rospy.Timer``)
 (the DBW disengages after 100 ms without commands).  Any failure ends in a speed-0 command.  The
 fail-safe and enable logic live in :class:`~lane_following.control.controller.VehicleControllerCore`;
 this node only converts messages and logs each new reason once.
@@ -58,7 +60,7 @@ from lane_following.control.controller import (
 )
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
-from lane_following.ros.common import ReconfigureBridge, freeze_gc, safe_timer, stamp_to_sec
+from lane_following.ros.common import ReconfigureBridge, freeze_gc, heartbeat_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate, msg_to_model
 
 MODELS_KEPT = 8  # lane/model messages kept to pair with the lane/center of the same stamp
@@ -94,13 +96,17 @@ class VehicleControllerNode:
         # synchronous mode waits for it; a latency tool can pair frames and commands with it.
         self.pub_command_stamp = rospy.Publisher("~command_stamp", Header, queue_size=5)
         self._timer: Any = None
+        # One message object per topic, refilled for each command (publish serialises it at once, under
+        # self._lock): constructing two messages from keywords cost ~55 us a command.
+        self._steer_msg = self.SteeringCmd()
+        self._ulc_msg = self.UlcCmd()
         self._last_time: Optional[float] = None
         self._status_at: Optional[float] = None
         self._enable_state: Optional[EnableState] = None
+        self._models: "collections.OrderedDict[Any, Any]" = collections.OrderedDict()  # stamp -> LaneModel
+        self._model_sub: Any = None  # lane/model, only while the steering law uses it (see _on_config)
         self.bridge = ReconfigureBridge(VehicleControllerCfgType, [VehicleControllerConfig], self._on_config,
                                         node_params=("use_dataspeed_msgs",))
-        self._models: "collections.OrderedDict[Any, Any]" = collections.OrderedDict()  # stamp -> LaneModel
-        rospy.Subscriber("lane/model", LaneModelMsg, self._on_model, queue_size=MODELS_KEPT)
         rospy.Subscriber("lane/center", LaneCenter, self._on_lane, queue_size=1)
         rospy.Subscriber("~estop", Bool, self._on_estop, queue_size=1)
         rospy.Subscriber("vehicle/dbw_enabled", Bool, self._on_dbw_enabled, queue_size=1)
@@ -115,11 +121,22 @@ class VehicleControllerNode:
                 self.core = VehicleControllerCore(config.replace(drive_on=False))
             events = self.core.set_config(config)
             self._publish_events(events)
+            self._subscribe_models(self.core.config.steering_law != "paper")
             if self._timer is None or abs(self._timer_period - self.core.timer_period) > 1e-9:
                 if self._timer is not None:
                     self._timer.shutdown()
                 self._timer_period = self.core.timer_period
-                self._timer = safe_timer(self._timer_period, self._on_timer, self._on_timer_error)
+                self._timer = heartbeat_timer(self._timer_period, self._on_timer, self._on_timer_error)
+
+    def _subscribe_models(self, want: bool) -> None:
+        """Subscribe lane/model only while the steering law needs it (the paper's law steers on the pixel
+        centre alone): without a subscriber the lane detector skips its lane model fit (~1 ms a frame)."""
+        if want and self._model_sub is None:
+            self._model_sub = rospy.Subscriber("lane/model", LaneModelMsg, self._on_model, queue_size=MODELS_KEPT)
+        elif not want and self._model_sub is not None:
+            self._model_sub.unregister()
+            self._model_sub = None
+            self._models.clear()
 
     def _now(self) -> float:
         now = rospy.get_time()
@@ -239,10 +256,15 @@ class VehicleControllerNode:
             tw.angular.z = t.angular_z
             self.pub_twist.publish(tw)
         else:
-            # vars(): the frozen field dataclasses are flat; dataclasses.asdict's recursive copy cost ~50 us a
-            # command, at up to 100 commands a second.
-            self.pub_steer.publish(self.SteeringCmd(**vars(cmd.steering_cmd())))
-            self.pub_ulc.publish(self.UlcCmd(**vars(cmd.ulc_cmd())))
+            # vars(): the frozen field dataclasses are flat (dataclasses.asdict's recursive copy cost ~50 us a
+            # command, at up to 100 commands a second); every field of the dataclass is set on each command.
+            steer, ulc = self._steer_msg, self._ulc_msg
+            for name, value in vars(cmd.steering_cmd()).items():
+                setattr(steer, name, value)
+            for name, value in vars(cmd.ulc_cmd()).items():
+                setattr(ulc, name, value)
+            self.pub_steer.publish(steer)
+            self.pub_ulc.publish(ulc)
 
     def _send_stop(self, why: str) -> None:
         """Last resort when the core itself cannot be trusted: speed 0, steering untouched."""

@@ -14,7 +14,9 @@ Subscribes:
 Publishes:
     lane/center (lane_following/LaneCenter): header copied from the frame; with ``~lane_model/tracker`` the
         tracker's view (HELD at the tracked centre with decaying confidence while blind, NO_LINES once lost).
-    lane/model (lane_following/LaneModel): the metric lane estimate, same header, for every lane/center.
+    lane/model (lane_following/LaneModel): the metric lane estimate, same header, for every lane/center
+        while subscribed (without a subscriber and without the tracker the model's fit is skipped: the
+        paper's steering law does not use it, and the vehicle_controller subscribes only for a law that does).
     lane/debug (sensor_msgs/Image, bgr8): lines, clusters, fits and target; only while subscribed.
 Parameters:
     ~algorithm (str): largest_contour | lsrl | kmeans | dbscan | deeplsd (fixed at start).
@@ -88,7 +90,7 @@ class LaneDetectorNode:
         self.dropped = 0
         self._lock = threading.Lock()
         self._newest: Optional[Tuple[Any, Any]] = None  # (header, gray) waiting for the async worker
-        self._latest: Optional[Tuple[Any, LaneEstimate, LaneModel]] = None  # (header, estimate, model), async
+        self._latest: Optional[Tuple[Any, LaneEstimate, Optional[LaneModel]]] = None  # (header, est, model)
         self._wake = threading.Event()
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
         self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config,
@@ -167,8 +169,14 @@ class LaneDetectorNode:
     def _on_cmd_vel(self, msg: Twist) -> None:
         self._command = (max(0.0, float(msg.linear.x)), float(msg.angular.z))
 
-    def _lane_model(self, est: LaneEstimate, stamp: float) -> Tuple[LaneModel, LaneEstimate]:
-        """The frame's lane model and the estimate to publish (call with the lock held)."""
+    def _lane_model(self, est: LaneEstimate, stamp: float,
+                    want_model: bool = True) -> Tuple[Optional[LaneModel], LaneEstimate]:
+        """The frame's lane model and the estimate to publish (call with the lock held).
+
+        Without the tracker the estimate passes unchanged, so while ``want_model`` is false (nobody
+        subscribes lane/model: the paper's steering law) the model's fit (about 1 ms a frame) is skipped
+        and the model is None; the motion bookkeeping runs either way.
+        """
         dt = 0.0 if self._frame_stamp is None else min(max(stamp - self._frame_stamp, 0.0), 1.0)
         self._frame_stamp = stamp
         if self._odom_heard is None or rospy.get_time() - self._odom_heard > ODOM_TIMEOUT:
@@ -179,6 +187,8 @@ class LaneDetectorNode:
         ds, dyaw = (0.0, 0.0) if self._odo_at_frame is None else (now[0] - self._odo_at_frame[0],
                                                                    now[1] - self._odo_at_frame[1])
         self._odo_at_frame = now
+        if not want_model and not self.lane_model.config.tracker:
+            return None, est
         origin = roi_origin((self.geometry.width, self.geometry.height), (est.width, est.height))
         return self.lane_model.process(est, self.geometry, origin, ds, dyaw)
 
@@ -197,12 +207,13 @@ class LaneDetectorNode:
             return
         self._run(msg.header, gray)
 
-    def _run(self, header: Any, gray: Any) -> Optional[Tuple[LaneEstimate, LaneModel]]:
+    def _run(self, header: Any, gray: Any) -> Optional[Tuple[LaneEstimate, Optional[LaneModel]]]:
         want_debug = has_subscribers(self.pub_debug)
+        want_model = has_subscribers(self.pub_model)
         try:
             with self._lock:
                 out = self.detector.detect(gray, debug=want_debug)
-                model, est = self._lane_model(out.estimate, stamp_to_sec(header.stamp))
+                model, est = self._lane_model(out.estimate, stamp_to_sec(header.stamp), want_model)
         except ValueError as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: frame rejected: %s" % exc)
@@ -210,7 +221,8 @@ class LaneDetectorNode:
         if not self.is_async:
             age = max(0.0, rospy.get_time() - stamp_to_sec(header.stamp))
             # The model first: the controller pairs each lane/center with the lane/model of its stamp.
-            self.pub_model.publish(model_to_msg(model, header, self.algorithm))
+            if model is not None:
+                self.pub_model.publish(model_to_msg(model, header, self.algorithm))
             self.pub.publish(estimate_to_msg(est, header, self.algorithm, age))
         if out.debug is not None:
             self.pub_debug.publish(image_msg(out.debug, "bgr8", header))
@@ -243,7 +255,8 @@ class LaneDetectorNode:
             return
         header, est, model = latest
         age = max(0.0, rospy.get_time() - stamp_to_sec(header.stamp))
-        self.pub_model.publish(model_to_msg(model, header, self.algorithm))
+        if model is not None:
+            self.pub_model.publish(model_to_msg(model, header, self.algorithm))
         self.pub.publish(estimate_to_msg(est, header, self.algorithm, age, stale=age > stale_s))
 
 
