@@ -36,6 +36,10 @@
       <param name="steering_wheel_velocity_deg" value="1000.0"/>
       <param name="steering_ratio" value="1.0"/>
       <param name="max_road_wheel_angle_deg" value="0.01"/>
+      <!-- A stall while the nodes start (the first frames through a cold detector on a loaded machine) is
+           STALE; latched (the car's default) it would stop the controller for good and the probe never
+           settles. A benchmark, not a car: faults clear when good input returns. -->
+      <param name="fault_latch" value="false"/>
     </node>
   </group>
 

@@ -11,6 +11,7 @@ Subscribes:
     vehicle/ulc_cmd (UlcCmd), cmd_vel (geometry_msgs/Twist): the commanded speed (and Twist yaw rate), which
         move the tracker instead while no odom has arrived for ODOM_TIMEOUT s (a car without odometry still
         decays the confidence and declares the lane lost by distance).
+        These three only while ``~lane_model/tracker`` is on (nothing else uses the motion).
 Publishes:
     lane/center (lane_following/LaneCenter): header copied from the frame; with ``~lane_model/tracker`` the
         tracker's view (HELD at the tracked centre with decaying confidence while blind, NO_LINES once lost).
@@ -92,15 +93,13 @@ class LaneDetectorNode:
         self._newest: Optional[Tuple[Any, Any]] = None  # (header, gray) waiting for the async worker
         self._latest: Optional[Tuple[Any, LaneEstimate, Optional[LaneModel]]] = None  # (header, est, model)
         self._wake = threading.Event()
+        self._motion_subs: Tuple[Any, ...] = ()  # odom, ulc_cmd, cmd_vel: only while the tracker is on
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
         self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config,
                                         node_params=("algorithm", "lane_model"))
         self.lane_model_bridge = ReconfigureBridge(LaneModelCfgType, [CameraGeometryConfig, LaneModelConfig],
                                                    self._on_lane_model_config, namespace="lane_model")
         rospy.Subscriber("camera_info", CameraInfo, self._on_camera_info, queue_size=1)
-        rospy.Subscriber("odom", Odometry, self._on_odom, queue_size=10)
-        rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, self._on_ulc_cmd, queue_size=1)
-        rospy.Subscriber("cmd_vel", Twist, self._on_cmd_vel, queue_size=1)
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
         if hasattr(self.detector, "warmup"):
             self.detector.warmup()  # load the model and run it once before the first real frame
@@ -128,6 +127,22 @@ class LaneDetectorNode:
             self._geo_cfg, self._robot_values = geo_cfg, robot
             self.geometry = self._make_geometry()
             self.lane_model.configure(lm_cfg)
+            self._subscribe_motion(lm_cfg.tracker)
+
+    def _subscribe_motion(self, want: bool) -> None:
+        """The vehicle's motion (odom, else the commanded speed) moves the tracker only: subscribed while it is
+        on. Without it they cost a message each (UlcCmd comes with every 50-100 Hz controller command)."""
+        if want and not self._motion_subs:
+            self._motion_subs = (rospy.Subscriber("odom", Odometry, self._on_odom, queue_size=10),
+                                 rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, self._on_ulc_cmd, queue_size=1),
+                                 rospy.Subscriber("cmd_vel", Twist, self._on_cmd_vel, queue_size=1))
+        elif not want and self._motion_subs:
+            for sub in self._motion_subs:
+                sub.unregister()
+            self._motion_subs = ()
+            self._odo = [0.0, 0.0, None]
+            self._odom_heard = None
+            self._command = (0.0, 0.0)
 
     def _make_geometry(self) -> CameraGeometry:
         geometry = self._geo_cfg.geometry(self._robot_values)

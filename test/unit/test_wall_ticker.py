@@ -1,0 +1,82 @@
+"""WallTicker (lane_following.ros.common): the controller's heartbeat thread on wall time.
+
+No ROS master is needed: the ticker uses rospy only for ``is_shutdown`` and for logging a failed tick. Timing
+is checked with wide bounds (a loaded machine delays wake-ups): the ticks keep a fixed grid (no drift, no
+catch-up burst), a failing body calls ``on_error`` and the ticker keeps going, ``shutdown`` stops it.
+"""
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+rospy = pytest.importorskip("rospy")
+common = pytest.importorskip("lane_following.ros.common")
+
+
+@pytest.fixture(autouse=True)
+def _rostime() -> None:
+    # rospy's throttled logging reads rospy.Time.now(), which refuses before init_node unless told.
+    rospy.rostime.set_rostime_initialized(True)
+
+
+def _wait(pred, timeout: float = 20.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.005)
+    return True
+
+
+def test_ticks_on_a_fixed_grid_and_stops() -> None:
+    ticks = []
+    ticker = common.WallTicker(0.01, lambda event: ticks.append(time.monotonic()), lambda exc: None)
+    try:
+        assert _wait(lambda: len(ticks) >= 30)
+    finally:
+        ticker.shutdown()
+    assert _wait(lambda: not ticker.is_alive(), 5.0)
+    n = len(ticks)
+    time.sleep(0.05)
+    assert len(ticks) == n, "no tick after shutdown"
+    gaps = [b - a for a, b in zip(ticks, ticks[1:])]
+    # Never two ticks in a burst (a late tick is not caught up); the period on average over the run
+    # unless the machine stalled (then fewer ticks, never more).
+    assert min(gaps) > 0.002, gaps
+    assert (ticks[-1] - ticks[0]) / (n - 1) >= 0.0099
+
+
+def test_a_failing_tick_calls_on_error_and_the_ticker_goes_on() -> None:
+    errors = []
+    calls = []
+    done = threading.Event()
+
+    def body(event) -> None:
+        calls.append(event)
+        if len(calls) == 2:
+            raise RuntimeError("boom")
+        if len(calls) >= 5:
+            done.set()
+
+    ticker = common.WallTicker(0.005, body, errors.append)
+    try:
+        assert done.wait(20.0)
+    finally:
+        ticker.shutdown()
+    assert len(errors) == 1 and isinstance(errors[0], RuntimeError)
+    assert calls[0] is None  # the body gets no TimerEvent (the controller's ignores it)
+
+
+def test_period_must_be_positive() -> None:
+    with pytest.raises(ValueError):
+        common.WallTicker(0.0, lambda event: None, lambda exc: None)
+
+
+def test_heartbeat_timer_is_a_wall_ticker_on_wall_time() -> None:
+    timer = common.heartbeat_timer(0.01, lambda event: None, lambda exc: None)
+    try:
+        assert isinstance(timer, common.WallTicker)
+    finally:
+        timer.shutdown()
