@@ -104,8 +104,9 @@ def main() -> int:
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     repos = {"before": os.path.abspath(args.before), "after": os.path.abspath(args.after)}
-    print("%-6s %-8s %-16s %-22s %8s %8s %s" % ("round", "tag", "algorithm", "cpu % pre/det/ctrl", "step p50",
-                                               "step max", "load"))
+    print("%-6s %-8s %-16s %-22s %6s %-20s %6s %8s %8s %s" % (
+        "round", "tag", "algorithm", "cpu % pre/det/ctrl", "sum %", "cpu ms/frame", "cam Hz", "step p50",
+        "step max", "load"))
     for r in range(args.rounds):
         for algo in args.algorithms:
             for tag in (("before", "after") if r % 2 == 0 else ("after", "before")):
@@ -114,8 +115,14 @@ def main() -> int:
                     print("%-6d %-8s %-16s %s" % (r, tag, algo, res["error"]), flush=True)
                     continue
                 cpu, st = res.get("cpu_percent") or {}, res.get("step_ms") or {}
-                print("%-6d %-8s %-16s %-22s %8s %8s %s" % (
+                per_frame = res.get("cpu_ms_per_frame") or {}  # absent in a checkout before the probe gave it
+                if not per_frame and res.get("rate_hz"):
+                    per_frame = {n: v * 10.0 / res["rate_hz"] for n, v in cpu.items()}  # assumes the full rate
+                print("%-6d %-8s %-16s %-22s %6.1f %-20s %6s %8s %8s %s" % (
                     r, tag, algo, " / ".join("%.1f" % cpu.get(n, float("nan")) for n in NODES),
+                    sum(cpu.get(n, float("nan")) for n in NODES),
+                    " / ".join("%.2f" % per_frame.get(n, float("nan")) for n in NODES),
+                    "%.1f" % res["camera_hz"] if "camera_hz" in res else "-",
                     "%.1f" % st["p50"] if st.get("p50") is not None else "-",
                     "%.1f" % st["max"] if st.get("max") is not None else "-",
                     "/".join("%.2f" % v for v in res.get("loadavg_start", []))), flush=True)

@@ -107,15 +107,21 @@ def format_tables(results: Dict[str, Dict[str, Dict[str, Any]]]) -> str:
                          "%s/%s" % (step.get("responded", "-"), step.get("steps", "-")), _verdict(algo, step)])
         cpu = loop.get("cpu_percent") or {}
         cpu_s = step.get("cpu_percent") or {}
+        per_frame = step.get("cpu_ms_per_frame") or {}
+        total = sum(cpu_s[n] for n in nodes[1:] if n in cpu_s) if all(n in cpu_s for n in nodes[1:]) else None
         cpu_rows.append([algo] + [_f(cpu.get(n), "%.0f") for n in nodes]
-                        + [_f(cpu_s.get(n), "%.0f") for n in nodes[1:]])
+                        + [_f(cpu_s.get(n), "%.1f") for n in nodes[1:]] + [_f(total, "%.1f")]
+                        + ["/".join(_f(per_frame.get(n), "%.2f") for n in nodes[1:]) if per_frame else "-",
+                           _f(step.get("camera_hz"))])
     out = ["End-to-end latency (ms). loop: simulator camera 30 Hz, stamp-based; step: black-box, no stamps",
            _table(lat_rows, ["algorithm", "e2e_p50", "e2e_p99", "cam->lc_p50", "cam->lc_p99", "lc->cmd_p50",
                              "lc_hz", "step_p50", "step_max", "step->lc_p50", "steps",
                              "target(p50<=%g,max<=%g)" % (TARGET_P50_MS, TARGET_MAX_MS)]),
            "",
-           "CPU per node (% of one core; loop = with the simulator at 30 Hz, step = probe camera at 30 Hz)",
-           _table(cpu_rows, ["algorithm", "sim", "pre", "det", "ctrl", "step:pre", "step:det", "step:ctrl"])]
+           "CPU per node (% of one core; loop = with the simulator at 30 Hz, step = probe camera at 30 Hz; "
+           "step:ms/frame = CPU ms per camera frame, pre/det/ctrl; cam_hz = frames the probe got out)",
+           _table(cpu_rows, ["algorithm", "sim", "pre", "det", "ctrl", "step:pre", "step:det", "step:ctrl",
+                             "step:sum", "step:ms/frame", "cam_hz"])]
     if errors:
         out += ["", "errors:"] + ["  " + e for e in errors]
     return "\n".join(out)

@@ -24,7 +24,9 @@ Two measurements (``~mode``), each written as JSON when done:
     through zero, |angle| / rate, would be timed instead of the pipeline).
 Both modes read each node's CPU time from ``/proc/<pid>/stat`` (utime + stime, all threads) at the start and
 the end of the window; the pids come from the master (``lookupNode`` then the node's ``getPid``).  100 % = one
-core busy.
+core busy.  Step mode also counts the frames it published in the window (``frames``, ``camera_hz``: below
+``~rate`` when a loaded machine delayed the probe) and gives each node's CPU time per frame
+(``cpu_ms_per_frame``), which does not shrink when the camera falls behind as the percentage does.
 
 Subscribes:
     lane/center (lane_following/LaneCenter), vehicle/steering_cmd (SteeringCmd), both with TCP_NODELAY;
@@ -229,6 +231,7 @@ class LatencyProbe:
         pids = node_pids(nodes)
         load0 = os.getloadavg()
         cpu0, w0 = cpu_snapshot(pids), time.monotonic()
+        seq0 = state["seq"]
         sign = 1
         resp: List[Optional[float]] = []
         to_lane: List[Optional[float]] = []
@@ -247,12 +250,16 @@ class LatencyProbe:
             to_lane.append(None if hit_lane is None else 1000.0 * (hit_lane - t0))
             settle_on(sign, max(5.0, 10 * settle))
         cpu1, w1 = cpu_snapshot(pids), time.monotonic()
+        frames = state["seq"] - seq0
         ok = [r for r in resp if r is not None]
         return {"mode": "step", "steps": steps, "responded": len(ok), "missed": steps - len(ok),
                 "step_ms": summarize_ms(ok), "step_ms_each": [None if r is None else round(r, 3) for r in resp],
                 "frame_to_lane_center_ms": summarize_ms([r for r in to_lane if r is not None]),
                 "rate_hz": rate, "offset_m": offset_m,
                 "cpu_percent": cpu_percent(cpu0, cpu1, w1 - w0), "window_s": round(w1 - w0, 3), "pids": pids,
+                "frames": frames, "camera_hz": round(frames / (w1 - w0), 2),
+                "cpu_ms_per_frame": {k: round(1000.0 * (cpu1[k] - cpu0[k]) / frames, 3)
+                                     for k in cpu0 if k in cpu1 and frames > 0},
                 "loadavg_start": [round(v, 2) for v in load0], "loadavg_end": [round(v, 2) for v in os.getloadavg()]}
 
 
