@@ -54,8 +54,9 @@ from lane_following.ros.common import (
     ReconfigureBridge,
     freeze_gc,
     has_subscribers,
+    heartbeat_timer,
     image_msg,
-    safe_timer,
+    keep_large_allocations_on_the_heap,
     set_cv_threads,
     stamp_to_sec,
 )
@@ -107,7 +108,7 @@ class LaneDetectorNode:
             self._worker = threading.Thread(target=self._work, name="detector_worker", daemon=True)
             self._worker.start()
             rate = float(getattr(self.detector.config, "publish_rate_hz", 30.0))
-            self._timer = safe_timer(1.0 / rate, self._publish_latest, lambda exc: None)
+            self._timer = heartbeat_timer(1.0 / rate, self._publish_latest, lambda exc: None)
         self.sub = rospy.Subscriber(topic, Image, self._on_image, queue_size=1, buff_size=2 ** 24)
         rospy.loginfo("lane_detector: %s on %s%s", self.algorithm, topic, " (asynchronous)" if self.is_async else "")
 
@@ -276,6 +277,7 @@ class LaneDetectorNode:
 
 
 def main() -> None:
+    keep_large_allocations_on_the_heap()  # before anything allocates: see its docstring (rospy's recv)
     rospy.init_node("lane_detector")
     set_cv_threads(CV_THREADS)
     LaneDetectorNode()

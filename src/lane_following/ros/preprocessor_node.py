@@ -24,7 +24,13 @@ from sensor_msgs.msg import Image
 from lane_following.cfg import PreprocessorConfig as PreprocessorCfgType
 from lane_following.imgmsg import ImageFormatError, image_to_bgr, image_to_mono8
 from lane_following.preprocess import OPENCV_THREADS, PreprocessConfig, Preprocessor
-from lane_following.ros.common import ReconfigureBridge, freeze_gc, has_subscribers, image_msg
+from lane_following.ros.common import (
+    ReconfigureBridge,
+    freeze_gc,
+    has_subscribers,
+    image_msg,
+    keep_large_allocations_on_the_heap,
+)
 
 
 class PreprocessorNode:
@@ -72,6 +78,7 @@ def _to_bgr_or_mono(msg: Image) -> Any:
 
 
 def main() -> None:
+    keep_large_allocations_on_the_heap()  # before anything allocates: see its docstring (rospy's recv)
     rospy.init_node("preprocessor")
     cv2.setNumThreads(OPENCV_THREADS)
     PreprocessorNode()

@@ -1,4 +1,5 @@
-"""WallTicker (lane_following.ros.common): the controller's heartbeat thread on wall time.
+"""The cheap plumbing of the nodes (lane_following.ros.common): WallTicker, the heartbeat thread on wall time,
+and the malloc thresholds of the image nodes.
 
 No ROS master is needed: the ticker uses rospy only for ``is_shutdown`` and for logging a failed tick. Timing
 is checked with wide bounds (a loaded machine delays wake-ups): the ticks keep a fixed grid (no drift, no
@@ -80,3 +81,15 @@ def test_heartbeat_timer_is_a_wall_ticker_on_wall_time() -> None:
         assert isinstance(timer, common.WallTicker)
     finally:
         timer.shutdown()
+
+
+def test_large_allocations_stay_on_the_heap_under_glibc() -> None:
+    import platform
+
+    accepted = common.keep_large_allocations_on_the_heap()
+    if platform.libc_ver()[0] != "glibc":
+        assert accepted is False
+        return
+    # glibc refuses a threshold above its maximum (mallopt returns 0): both values must be accepted.
+    assert accepted is True
+    assert common.MMAP_THRESHOLD_BYTES > 2 ** 24  # rospy's receive size of the image nodes (buff_size)
