@@ -30,7 +30,8 @@ core busy.  Step mode also counts the frames it published in the window (``frame
 
 Subscribes:
     lane/center (lane_following/LaneCenter), vehicle/steering_cmd (SteeringCmd), both with TCP_NODELAY;
-    vehicle/enable (std_msgs/Empty), step mode only: stands in for the DBW so the controller's enable lands.
+    vehicle/enable (std_msgs/Empty), vehicle/ulc_cmd (UlcCmd), step mode only: stand in for the DBW, so the
+        controller's enable lands and its UlcCmd publishes cost what they cost on a car (one connection).
 Publishes:
     image_raw (sensor_msgs/Image, bgr8), step mode only, at ``~rate``.
     ~result (std_msgs/String, latched): the JSON result (also written to ``~output``).
@@ -64,7 +65,7 @@ from lane_following.evaluation.latency import (
     process_cpu_s,
     summarize_ms,
 )
-from lane_following.msg import LaneCenter, SteeringCmd
+from lane_following.msg import LaneCenter, SteeringCmd, UlcCmd
 from lane_following.ros.common import image_msg, stamp_to_sec
 from lane_following.synth import RoadScene, render_road
 
@@ -119,6 +120,10 @@ class LatencyProbe:
                                         tcp_nodelay=True)
         self.sub_enable = (rospy.Subscriber("vehicle/enable", Empty, lambda m: None, queue_size=1)
                            if subscribe_enable else None)
+        # As the DBW would, take the UlcCmd too: the controller's cost of publishing it (one connection) is
+        # then counted as on a car; without a subscriber a publish costs a fraction of that.
+        self.sub_ulc = (rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, lambda m: None, queue_size=1)
+                        if subscribe_enable else None)
         self.pub_image: Any = None
 
     # -- callbacks -----------------------------------------------------------------------------
