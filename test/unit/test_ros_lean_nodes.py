@@ -31,9 +31,11 @@ def _wait(pred, timeout: float = 20.0) -> bool:
     return True
 
 
-def test_ticks_on_a_fixed_grid_and_stops() -> None:
+def test_ticks_never_run_ahead_of_the_grid_and_stop() -> None:
+    period = 0.01
     ticks = []
-    ticker = common.WallTicker(0.01, lambda event: ticks.append(time.monotonic()), lambda exc: None)
+    t_start = time.monotonic()
+    ticker = common.WallTicker(period, lambda event: ticks.append(time.monotonic()), lambda exc: None)
     try:
         assert _wait(lambda: len(ticks) >= 30)
     finally:
@@ -42,11 +44,45 @@ def test_ticks_on_a_fixed_grid_and_stops() -> None:
     n = len(ticks)
     time.sleep(0.05)
     assert len(ticks) == n, "no tick after shutdown"
-    gaps = [b - a for a, b in zip(ticks, ticks[1:])]
-    # Never two ticks in a burst (a late tick is not caught up); the period on average over the run
-    # unless the machine stalled (then fewer ticks, never more).
-    assert min(gaps) > 0.002, gaps
-    assert (ticks[-1] - ticks[0]) / (n - 1) >= 0.0099
+    # Tick k comes no earlier than its slot on the grid (k + 1) periods after the start: a late tick is
+    # followed by the next slot, never by a catch-up burst (a loaded machine only makes ticks later).
+    assert all(t >= t_start + (k + 1) * period - 1e-4 for k, t in enumerate(ticks)), [
+        round(t - t_start, 4) for t in ticks]
+
+
+def test_a_late_tick_is_not_caught_up_with_a_burst() -> None:
+    """On a simulated clock: the third tick's body takes 3.5 periods; the next tick comes a period after it
+    ends (rospy.Timer's rule), not three at once to catch up, and the grid continues from there."""
+    period = 0.01
+    now = [100.0]
+    lock = threading.Lock()
+    ticks = []
+    done = threading.Event()
+
+    def clock() -> float:
+        with lock:
+            return now[0]
+
+    def sleep(s: float) -> None:
+        with lock:
+            now[0] += s
+
+    def body(event) -> None:
+        with lock:
+            ticks.append(now[0])
+            if len(ticks) == 3:
+                now[0] += 3.5 * period  # a stall in the body (or a wake-up that late)
+        if len(ticks) >= 6:
+            done.set()
+            time.sleep(0.01)  # let the test stop the ticker before it runs away on the fake clock
+
+    ticker = common.WallTicker(period, body, lambda exc: None, clock=clock, sleep=sleep)
+    try:
+        assert done.wait(20.0)
+    finally:
+        ticker.shutdown()
+    rel = [round((t - 100.0) / period, 6) for t in ticks[:6]]
+    assert rel == [1.0, 2.0, 3.0, 7.5, 8.5, 9.5], rel
 
 
 def test_a_failing_tick_calls_on_error_and_the_ticker_goes_on() -> None:

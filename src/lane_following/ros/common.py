@@ -254,10 +254,12 @@ class WallTicker:
     """
 
     def __init__(self, period_s: float, body: Callable[[Any], None], on_error: Callable[[BaseException], None],
-                 name: str = "wall_ticker") -> None:
+                 name: str = "wall_ticker", clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], None] = time.sleep) -> None:
         if not period_s > 0.0:
             raise ValueError("period_s must be > 0, got %r" % (period_s,))
         self.period_s = float(period_s)
+        self._clock, self._sleep = clock, sleep  # injected by tests
         self._body = body
         self._on_error = on_error
         self._stop = threading.Event()
@@ -265,7 +267,7 @@ class WallTicker:
         self._thread.start()
 
     def _run(self) -> None:
-        period, stop, clock, sleep = self.period_s, self._stop, time.monotonic, time.sleep
+        period, stop, clock, sleep = self.period_s, self._stop, self._clock, self._sleep
         due = clock() + period
         while True:
             delay = due - clock()
