@@ -76,7 +76,8 @@ for link in "$PKG"/* "$PKG"/.[!.]*; do
 done
 # Rebuild only when a build input changed (package files, msg, cfg, CMake, scripts list).
 build_hash="$( (cd "$REPO" && ls scripts test/rostest 2>/dev/null; cat package.xml CMakeLists.txt setup.py msg/*.msg cfg/*.cfg) | sha256sum | cut -d' ' -f1)"
-if [ "$(cat "$STAMP_DIR/build.sha256" 2>/dev/null || true)" != "$build_hash" ] || [ ! -f "$WS/devel/setup.bash" ]; then
+# The stamp lives in the workspace it describes (not in the venv, which worktrees may share).
+if [ "$(cat "$WS/.build.sha256" 2>/dev/null || true)" != "$build_hash" ] || [ ! -f "$WS/devel/setup.bash" ]; then
   step "$CURRENT_STEP: catkin_make (venv python)"
   (
     export PATH="$VENV/bin:$PATH"
@@ -85,7 +86,7 @@ if [ "$(cat "$STAMP_DIR/build.sha256" 2>/dev/null || true)" != "$build_hash" ] |
     catkin_make --force-cmake -DPYTHON_EXECUTABLE="$VENV/bin/python" -DCMAKE_BUILD_TYPE=Release > "$WS/catkin_make.log" 2>&1 \
       || { tail -40 "$WS/catkin_make.log" >&2; exit 1; }
   )
-  echo "$build_hash" > "$STAMP_DIR/build.sha256"
+  echo "$build_hash" > "$WS/.build.sha256"
 else
   step "$CURRENT_STEP: built and up to date"
 fi
