@@ -22,8 +22,9 @@ class TestFullStack(unittest.TestCase):
         first = truth.wait_for(1, timeout=60)
         self.assertTrue(first, "simulator publishes its ground truth")
         d0 = first[0].distance
-        # wait until the car has covered 10 m (about 6 s at 2 m/s after the start-up)
-        msgs = truth.wait_for(1, timeout=60, pred=lambda m: m.distance - d0 > 10.0)
+        # wait until the car has covered 10 m (about 6 s at 2 m/s after the start-up; in synchronous mode the
+        # simulation slows down with the machine's load, hence the generous wall-clock timeout)
+        msgs = truth.wait_for(1, timeout=300, pred=lambda m: m.distance - d0 > 10.0)
         moved = truth.snapshot()[-1].distance - d0
         self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % moved)
         last = truth.snapshot()[-1]

@@ -24,7 +24,8 @@ class TestTrackerPursuit(unittest.TestCase):
         first = truth.wait_for(1, timeout=60)
         self.assertTrue(first, "simulator publishes its ground truth")
         d0 = first[0].distance
-        msgs = truth.wait_for(1, timeout=120, pred=lambda m: m.distance - d0 > 15.0)
+        # synchronous mode: the simulation slows down with the load (13 m in 120 s at a load average of ~20)
+        msgs = truth.wait_for(1, timeout=360, pred=lambda m: m.distance - d0 > 15.0)
         t_all = truth.snapshot()
         self.assertTrue(msgs, "the vehicle moves along the lane (distance %.1f m)" % (t_all[-1].distance - d0))
         dep = next((m for m in t_all if m.departures > 0), None)

@@ -84,7 +84,7 @@ class SimulatorNode:
         self._answered: Any = None
         self._sync_sub: Any = None
         self._sync_sub_topic: Optional[str] = None
-        self._sync_warned = False
+        self._sync_missed = 0  # frames the controller did not answer within sync_timeout
         self.bridge = ReconfigureBridge(SimulatorCfgType, [SimulatorConfig], self._on_config)
         rospy.Subscriber("vehicle/steering_cmd", SteeringCmd, self._on_steering, queue_size=5)
         rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, self._on_ulc, queue_size=5)
@@ -155,10 +155,10 @@ class SimulatorNode:
                 left = deadline - time.monotonic()
                 if left <= 0.0:
                     self._pending.popleft()
-                    if not self._sync_warned:
-                        rospy.logwarn("simulator: no answer to the frame stamped %.3f within sync_timeout %.1f s; "
-                                      "stepping on (logged once)", oldest.to_sec(), config.sync_timeout)
-                        self._sync_warned = True
+                    self._sync_missed += 1
+                    rospy.logwarn_throttle(10.0, "simulator: no answer to the frame stamped %.3f within sync_timeout "
+                                           "%.1f s; stepping on (%d frames unanswered so far)"
+                                           % (oldest.to_sec(), config.sync_timeout, self._sync_missed))
                     break
                 self._sync_cond.wait(min(left, 0.1))
 
