@@ -193,11 +193,14 @@ def _expand(text: str, args: Dict[str, str], depth: int = 0) -> Iterator[Tuple[s
     ``lane_detector`` taking every algorithm. Yields ``(path, chosen args)``."""
     assert depth < 10, "recursive $(arg) in %r" % text
     if text.startswith("$(eval ") and text.endswith(")"):
-        # the one $(eval) form of a rosparam file: a preset setting (every one under config/presets) or a file
+        # the one $(eval) form of a rosparam file: a preset setting (every one under config/presets that has a
+        # preset for the algorithm; the default setting, course, has one for every algorithm) or a file
         expr = " ".join(text[len("$(eval "):-1].split())
         settings = sorted(p.name for p in (CONFIG / "presets").iterdir() if p.is_dir())
         for setting in settings:
             for algorithm in ALGORITHMS:
+                if setting != "course" and not (CONFIG / "presets" / setting / (algorithm + ".yaml")).is_file():
+                    continue  # e.g. no reu preset for a detector the original did not have
                 names = {"preset": setting, "lane_detector": algorithm}
                 value = eval(expr, {"find": lambda package: str(REPO), "__builtins__": {}}, names)  # noqa: S307
                 yield value, names
