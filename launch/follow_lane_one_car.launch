@@ -7,7 +7,7 @@
        Every node and topic (the DBW's vehicle/*, image_raw, lane/*, cmd_vel, tf, the comfort topics) lies
        under /$(arg vehicle_namespace); /rosout is the master's. -->
   <arg name="vehicle_namespace" default="robot1"/>  <!-- robot1 in simulation, actor1 / actor2 on the cars -->
-  <arg name="lane_detector" default="dbscan"/>      <!-- largest_contour | lsrl | kmeans | dbscan | deeplsd -->
+  <arg name="lane_detector" default="dbscan"/>      <!-- largest_contour | lsrl | kmeans | dbscan | deeplsd | birdseye_track -->
   <!-- preprocessor:=generic | easy_birdseye | crop_only | passthrough; empty = the preset's preprocessor_mode -->
   <arg name="preprocessor" default=""/>
   <!-- lane_name: the original's names (northbound = inner, clockwise; eastbound = outer, counter-clockwise)

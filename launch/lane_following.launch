@@ -6,7 +6,7 @@
        The original REU code's arguments work here too (vehicle_namespace, preprocessor, lane_detector,
        lane_name, measure_comfort; follow_lane_one_car.launch is this file with the original's defaults). -->
   <arg name="vehicle" default="sim"/>                 <!-- sim | dbw -->
-  <arg name="lane_detector" default="dbscan"/>        <!-- largest_contour | lsrl | kmeans | dbscan | deeplsd -->
+  <arg name="lane_detector" default="dbscan"/>        <!-- largest_contour | lsrl | kmeans | dbscan | deeplsd | birdseye_track -->
   <arg name="lane" default="outer"/>                  <!-- outer (ccw, 2.0 m/s) | inner (cw, 1.5 m/s) -->
   <!-- lane_name: the original's names (northbound = inner, eastbound = outer) or ours; empty = lane -->
   <arg name="lane_name" default=""/>

@@ -1,12 +1,15 @@
 #!/usr/bin/env python3
-"""rostest: each classical detector node on recorded frames (the test plays test/data/synthetic_frames.bag
-on image_raw -> preprocessor -> one lane_detector per algorithm, in namespaces named after the algorithm).
+"""rostest: each classical detector node and birdseye_track on recorded frames (the test plays
+test/data/synthetic_frames.bag on image_raw -> preprocessor -> one lane_detector per algorithm, in namespaces
+named after the algorithm).
 
 The test is the only image source, so every lane centre must carry the stamp of a frame it published.
 Checks per algorithm: lane/center stamps are played frames' stamps; a lane centre found (not NO_LINES)
 near the recorded ground truth; a malformed frame on the detector's input is dropped with a warning and
 does not kill it; for kmeans a dynamic_reconfigure change of search_row_frac moves the look-ahead row cy
-of every frame captured after the change.
+of every frame captured after the change; for birdseye_track (which takes the lane model's camera geometry)
+a change of lookahead_frac moves the median look-ahead row, and with a camera_geometry (on ``~lane_model``)
+whose ROI sees no ground its frames are rejected (no lane centre) until the camera is set back.
 """
 import os
 import sys
@@ -22,7 +25,7 @@ from lane_following.frames import iter_frames
 from lane_following.msg import LaneCenter
 from lane_following.ros.testing import Collector, FramePlayer, wait_connected, wait_for_subscribers, wait_until
 
-ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan")
+ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "birdseye_track")
 BAG = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "data", "synthetic_frames.bag")
 NODES = ["/%s/lane_detector" % a for a in ALGORITHMS]
 ROI_H, ROI_W = 264, 640  # 480-row frames less the cfg's default crop_top_frac 0.45 (216 rows)
@@ -71,7 +74,7 @@ class TestLaneDetectors(unittest.TestCase):
 
     def test_2_malformed_frame_does_not_kill(self):
         pub = rospy.Publisher("/lane/preprocessed", Image, queue_size=10)  # every detector listens here
-        self.assertTrue(wait_for_subscribers(pub, n=len(ALGORITHMS), timeout=30), "all four detectors connected")
+        self.assertTrue(wait_for_subscribers(pub, n=len(ALGORITHMS), timeout=30), "all five detectors connected")
         for _ in range(5):
             pub.publish(Image(height=10, width=10, encoding="mono8", step=10, data=b"\x00" * 7))
             rospy.sleep(0.01)
@@ -95,6 +98,37 @@ class TestLaneDetectors(unittest.TestCase):
             self.assertTrue(self.player.play_until(lambda: len(found()) >= 3, 30))
             for m in found():
                 self.assertAlmostEqual(m.cy, frac * (ROI_H - 1), delta=6.0)
+
+    def test_4_birdseye_track_reconfigure(self):
+        client = Client("/birdseye_track/lane_detector", timeout=30)
+        before = client.get_configuration(timeout=10)
+        self.addCleanup(client.update_configuration, {"lookahead_frac": before["lookahead_frac"]})
+        for frac in (0.3, 0.8):
+            client.update_configuration({"lookahead_frac": frac})
+            t = rospy.Time.now()
+
+            def found(after=t):
+                return self._mine("birdseye_track", after, lambda c: c.status != LaneCenter.NO_LINES)
+
+            self.assertTrue(self.player.play_until(lambda: len(found()) >= 5, 30))
+            # The row is clamped into the stretch the measured lines cover: the median sits on the asked row.
+            rows = sorted(m.cy for m in found())
+            self.assertAlmostEqual(rows[len(rows) // 2], frac * (ROI_H - 1), delta=6.0)
+
+    def test_5_birdseye_track_takes_the_lane_model_camera(self):
+        lm = Client("/birdseye_track/lane_detector/lane_model", timeout=30)
+        before = lm.get_configuration(timeout=10)
+        self.addCleanup(lm.update_configuration, {"camera_pitch_deg": before["camera_pitch_deg"]})
+        # Pitched up 30 deg: no ROI row sees the ground; every frame is rejected with a warning, none answered.
+        lm.update_configuration({"camera_pitch_deg": -30.0})
+        t = rospy.Time.now()
+        self.player.play_until(lambda: False, 3)
+        self.assertEqual(self._mine("birdseye_track", t), [], "no lane centre from a camera that sees no ground")
+        lm.update_configuration({"camera_pitch_deg": before["camera_pitch_deg"]})
+        t = rospy.Time.now()
+        self.assertTrue(self.player.play_until(
+            lambda: len(self._mine("birdseye_track", t, lambda c: c.status != LaneCenter.NO_LINES)) >= 3, 30),
+            "the node answers again with its camera back")
 
 
 if __name__ == "__main__":

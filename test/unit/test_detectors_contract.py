@@ -22,7 +22,7 @@ from lane_following.detectors import DETECTORS, LaneEstimate, LaneStatus, create
 from lane_following.params import ConfigBase, ConfigError
 
 NAMES = sorted(DETECTORS)
-CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
+CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan", "birdseye_track")
 
 # An asymmetric lane (vehicle 0.3 m left of centre, gentle right bend), both lines solid: its mirror
 # image is a different frame, so a detector that ignores the image could not pass the mirror test.

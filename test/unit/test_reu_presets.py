@@ -10,7 +10,7 @@ import pytest
 from lane_following.control.controller import VehicleControllerConfig
 from lane_following.detectors import ALGORITHMS
 from lane_following.preprocess import PreprocessConfig
-from lane_following.presets import load_preset, preset_path, section_class
+from lane_following.presets import PresetError, load_preset, preset_path, section_class
 
 W = 640  # px, the ACTor camera width the original's pixel values refer to
 
@@ -55,8 +55,18 @@ ORIGINAL = {
 }
 
 
+# Detectors the original REU code did not have: no reu preset (there are no original values to hold).
+NOT_IN_ORIGINAL = ("birdseye_track",)
+
+
 def test_every_algorithm_has_an_reu_preset() -> None:
-    assert sorted(ORIGINAL) == sorted(ALGORITHMS)
+    assert sorted(ORIGINAL) == sorted(a for a in ALGORITHMS if a not in NOT_IN_ORIGINAL)
+
+
+@pytest.mark.parametrize("algorithm", NOT_IN_ORIGINAL)
+def test_a_detector_the_original_lacked_has_no_reu_preset(algorithm: str) -> None:
+    with pytest.raises(PresetError, match="has no preset for %r" % algorithm):
+        load_preset(algorithm, "reu")
 
 
 @pytest.mark.parametrize("algorithm", sorted(ORIGINAL))

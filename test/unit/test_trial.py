@@ -144,7 +144,7 @@ def test_every_algorithm_has_a_preset_with_valid_values() -> None:
     from lane_following.detectors import DETECTORS
     from lane_following.preprocess import PreprocessConfig
 
-    for name in ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd"):
+    for name in ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd", "birdseye_track"):
         p = load_preset(name)
         assert set(p) <= {"preprocessor", "lane_detector", "vehicle_controller", "simulator"}, name
         PreprocessConfig.from_mapping(p.get("preprocessor", {}))

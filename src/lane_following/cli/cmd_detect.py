@@ -26,7 +26,7 @@ from lane_following.cli.argtypes import image_size, nonneg_int, positive_int, se
 from lane_following.cli.inputs import add_allow_truncated, report_truncated
 from lane_following.detectors import DETECTORS, DetectorOutput, LaneDetector, LaneEstimate, LaneStatus, create
 
-CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
+CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan", "birdseye_track")
 
 
 def register(subparsers: Any) -> None:
@@ -110,7 +110,22 @@ def setup_pipeline(algorithm: str, config: Optional[str]) -> Tuple[Any, LaneDete
 
     preset = load_preset(algorithm, config) if config else {}  # type: Dict[str, Dict[str, Any]]
     pre = Preprocessor(section_config(preset, "preprocessor"))
-    return pre, create(algorithm, section_config(preset, "lane_detector", algorithm))
+    detector = create(algorithm, section_config(preset, "lane_detector", algorithm))
+    if hasattr(detector, "set_camera"):  # a metric detector: the preset's camera geometry (cfg/LaneModel.cfg)
+        from lane_following.lane_model import lane_model_configs
+        from lane_following.presets import lane_model_values
+
+        geo_cfg, _ = lane_model_configs(lane_model_values(preset))
+        detector.set_camera(geo_cfg.geometry(geo_cfg.robot_file_values()))
+    return pre, detector
+
+
+def prepare_detector(detector: LaneDetector, frame_bgr: np.ndarray, result: Any) -> None:
+    """Tell a metric detector (one with ``set_camera``) where its input lies: the frame's size (its camera
+    geometry is scaled to it) and the ROI's origin in it.  Nothing for the others; cheap when unchanged."""
+    if hasattr(detector, "set_camera"):
+        detector.set_camera(detector.geometry, origin=(float(result.roi[0]), float(result.roi[1])),
+                            frame_size=(int(frame_bgr.shape[1]), int(frame_bgr.shape[0])))
 
 
 def detector_input(detector: LaneDetector, frame_bgr: np.ndarray, result: Any) -> np.ndarray:
@@ -131,6 +146,7 @@ def detect_frame(pre: Any, detector: LaneDetector, frame_bgr: np.ndarray,
     t0 = time.perf_counter()
     result = pre.process(frame_bgr)
     pre_ms = (time.perf_counter() - t0) * 1000.0
+    prepare_detector(detector, frame_bgr, result)
     return result, detector.detect(detector_input(detector, frame_bgr, result), debug=debug), pre_ms
 
 
@@ -214,6 +230,8 @@ def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed:
     pre = _with_mode(pre, threshold_mode)
     results = [pre.process(f.image) for f in frames]  # with this detector's preset's preprocessing
     inputs = [detector_input(det, f.image, r) for f, r in zip(frames, results)]
+    if frames:
+        prepare_detector(det, frames[0].image, results[0])  # the frames share one size and ROI
     for x in inputs[: min(len(inputs), 10)]:  # warm-up: caches, first-call costs (sklearn imports, warp matrix)
         det.detect(x)
     det.reset()
@@ -238,6 +256,7 @@ def bench_detector(name: str, config: Optional[str], frames: List[Any], n_timed:
     with_centre = two_lines = 0
     for f, x, r in zip(frames, inputs, results):
         det.reset()  # each scene alone: no state carried from an unrelated scene
+        prepare_detector(det, f.image, r)
         est = det.detect(x).estimate
         with_centre += int(est.has_center)
         two_lines += int(est.status == LaneStatus.TWO_LINES)
@@ -277,6 +296,7 @@ def bench_lighting(name: str, config: Optional[str], families: Dict[str, List[An
         for f in frames:
             det.reset()  # each scene alone
             r = pre.process(f.image)
+            prepare_detector(det, f.image, r)
             err = centre_error_px(det.detect(detector_input(det, f.image, r)).estimate, r.roi, f.center_x)
             errors.append(100.0 * err / f.image.shape[1])
         errs = np.asarray(errors)

@@ -23,7 +23,7 @@ from typing import Any, Dict, List
 from lane_following.cli.argtypes import positive_float, positive_int
 
 CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
-ALGORITHMS = CLASSICAL + ("deeplsd",)
+ALGORITHMS = CLASSICAL + ("deeplsd", "birdseye_track")
 TARGET_P50_MS = 8.0  # step response of the classical detectors
 TARGET_MAX_MS = 20.0
 

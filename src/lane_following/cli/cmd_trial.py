@@ -14,7 +14,7 @@ from lane_following.control.geometric import STEERING_LAWS
 from lane_following.evaluation.trial import DEFAULT_SPEED, TrialSetup, run_trial, trial_summary_row
 from lane_following.sim.world import BUILTIN_COURSES
 
-ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
+ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd", "birdseye_track")
 # m/s: the controller's cfg range of speed, 0 excluded (a trial must move)
 SPEED = cfg_float("lane_following.control.controller:VehicleControllerConfig", "speed", lo_open=True)
 LATENCY_MS = finite_float(0.0, 10000.0)  # ms per frame; beyond 10 s no attempt can stay in its lane

@@ -99,7 +99,7 @@ def as_gray(image: np.ndarray) -> np.ndarray:
 
 
 # Every algorithm's module has the algorithm's name (lane_following/detectors/<name>.py).
-ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd")
+ALGORITHMS = ("largest_contour", "lsrl", "kmeans", "dbscan", "deeplsd", "birdseye_track")
 
 
 class _Registry(dict):

@@ -238,7 +238,13 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
             info = sim.camera_info()
             geometry = geometry.with_camera_info(info["K"], info["width"], info["height"])
         cfg_k = replace(ctrl_cfg, speed=attempt_speed)
-        attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector_factory(),
+        detector = detector_factory()
+        if hasattr(detector, "set_camera"):  # a metric detector: the lane model's camera and the ROI's origin
+            info = sim.camera_info()
+            x0, y0, _, _ = roi_bounds(int(info["height"]), int(info["width"]), pre_cfg)
+            detector.set_camera(geometry, origin=(float(x0), float(y0)),
+                                frame_size=(int(info["width"]), int(info["height"])))
+        attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector,
                                VehicleControllerCore(replace(cfg_k, drive_on=False)), cfg_k,
                                lane_len, attempt_speed, seed, start_s, progress,
                                LaneModelEstimator(lm_cfg), geometry, pre_cfg)

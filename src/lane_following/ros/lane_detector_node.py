@@ -2,7 +2,7 @@
 
 Subscribes:
     lane/preprocessed (sensor_msgs/Image, mono8): for detectors with INPUT == "preprocessed"
-        (largest_contour, lsrl, kmeans, dbscan).
+        (largest_contour, lsrl, kmeans, dbscan, birdseye_track).
     lane/roi_gray (sensor_msgs/Image, mono8): for detectors with INPUT == "gray" (deeplsd), which must see
         texture: the preprocessor's ROI in grayscale, same pixel frame as lane/preprocessed.
     camera_info (sensor_msgs/CameraInfo): the intrinsics of the lane model's camera geometry (with
@@ -20,10 +20,11 @@ Publishes:
         paper's steering law does not use it, and the vehicle_controller subscribes only for a law that does).
     lane/debug (sensor_msgs/Image, bgr8): lines, clusters, fits and target; only while subscribed.
 Parameters:
-    ~algorithm (str): largest_contour | lsrl | kmeans | dbscan | deeplsd (fixed at start).
+    ~algorithm (str): largest_contour | lsrl | kmeans | dbscan | deeplsd | birdseye_track (fixed at start).
     the algorithm's own cfg (cfg/<Algorithm>.cfg) through dynamic_reconfigure on this node.
     ~lane_model/...: cfg/LaneModel.cfg (camera geometry, lane model, tracker) through dynamic_reconfigure
-        on ``/lane_detector/lane_model``.
+        on ``/lane_detector/lane_model``; a metric detector (birdseye_track: ``set_camera``) is given the
+        same camera geometry whenever it changes (cfg, robot file or camera_info).
 
 Synchronous detectors run in the subscriber callback (queue_size=1: always the newest frame, never a
 re-processed old one).  Asynchronous detectors (class attribute ASYNC, e.g. deeplsd at ~0.1 s a frame)
@@ -83,6 +84,7 @@ class LaneDetectorNode:
         self._robot_values: Optional[dict] = None
         self._camera_info: Optional[Tuple[Any, int, int]] = None  # (K, width, height)
         self.geometry = self._geo_cfg.geometry()
+        self._sync_camera()
         self._odo = [0.0, 0.0, None]  # distance (m) and yaw (rad) integrated from odom, last odom stamp (s)
         self._odo_at_frame: Optional[Tuple[float, float]] = None
         self._odom_heard: Optional[float] = None  # receive time (s) of the last odom
@@ -127,6 +129,7 @@ class LaneDetectorNode:
         with self._lock:
             self._geo_cfg, self._robot_values = geo_cfg, robot
             self.geometry = self._make_geometry()
+            self._sync_camera()
             self.lane_model.configure(lm_cfg)
             self._subscribe_motion(lm_cfg.tracker)
 
@@ -145,6 +148,12 @@ class LaneDetectorNode:
             self._odom_heard = None
             self._command = (0.0, 0.0)
 
+    def _sync_camera(self) -> None:
+        """The lane model's camera for a detector that works on the ground (call with the lock held, or
+        before the subscribers exist); the detector recomputes its maps only when it changed."""
+        if hasattr(self.detector, "set_camera"):
+            self.detector.set_camera(self.geometry)
+
     def _make_geometry(self) -> CameraGeometry:
         geometry = self._geo_cfg.geometry(self._robot_values)
         if self._geo_cfg.use_camera_info and self._camera_info is not None:
@@ -160,6 +169,7 @@ class LaneDetectorNode:
             self._camera_info = info
             try:
                 self.geometry = self._make_geometry()
+                self._sync_camera()
             except (GeometryError, ValueError) as exc:
                 self._camera_info = old
                 rospy.logwarn_throttle(10.0, "lane_detector: camera_info ignored: %s" % exc)
