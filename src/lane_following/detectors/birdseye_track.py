@@ -568,9 +568,13 @@ class BirdseyeTrackDetector(LaneDetector):
         assert left is not None and right is not None
         row = cfg.lookahead_frac * (h - 1)
         x_look = self._row_ground_x(grid, row)
-        # Within the stretch the measured lines cover: a centre extrapolated beyond them is a guess.
-        lo = min(found[s].x_lo for s in seen)  # type: ignore[union-attr]
-        hi = max(found[s].x_hi for s in seen)  # type: ignore[union-attr]
+        # Within the stretch the measured lines cover (both of them where they overlap, as DBSCAN's common row):
+        # a centre extrapolated beyond them is a guess.
+        lo = max(found[s].x_lo for s in seen)  # type: ignore[union-attr]
+        hi = min(found[s].x_hi for s in seen)  # type: ignore[union-attr]
+        if lo > hi:
+            lo = min(found[s].x_lo for s in seen)  # type: ignore[union-attr]
+            hi = max(found[s].x_hi for s in seen)  # type: ignore[union-attr]
         x_look = min(max(x_look, lo), hi)
         tl = x_look - grid.x_ref
         if len(seen) == 2:
