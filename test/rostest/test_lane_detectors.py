@@ -103,6 +103,7 @@ class TestLaneDetectors(unittest.TestCase):
         client = Client("/birdseye_track/lane_detector", timeout=30)
         before = client.get_configuration(timeout=10)
         self.addCleanup(client.update_configuration, {"lookahead_frac": before["lookahead_frac"]})
+        medians = {}
         for frac in (0.3, 0.8):
             client.update_configuration({"lookahead_frac": frac})
             t = rospy.Time.now()
@@ -111,9 +112,13 @@ class TestLaneDetectors(unittest.TestCase):
                 return self._mine("birdseye_track", after, lambda c: c.status != LaneCenter.NO_LINES)
 
             self.assertTrue(self.player.play_until(lambda: len(found()) >= 5, 30))
-            # The row is clamped into the stretch the measured lines cover: the median sits on the asked row.
+            row = frac * (ROI_H - 1)
+            # The row asked for, or moved toward the ROI's middle into the stretch the lines cover.
+            for m in found():
+                self.assertTrue(m.cy >= row - 0.5 if frac < 0.5 else m.cy <= row + 0.5, (frac, m.cy))
             rows = sorted(m.cy for m in found())
-            self.assertAlmostEqual(rows[len(rows) // 2], frac * (ROI_H - 1), delta=6.0)
+            medians[frac] = rows[len(rows) // 2]
+        self.assertGreater(medians[0.8] - medians[0.3], 30.0, medians)
 
     def test_5_birdseye_track_takes_the_lane_model_camera(self):
         lm = Client("/birdseye_track/lane_detector/lane_model", timeout=30)

@@ -49,7 +49,9 @@ def test_both_lines_found_on_exact_masks(scene: F.LaneScene) -> None:
     assert est.status == LaneStatus.TWO_LINES
     assert centre_error(est, scene) < TOL_PX
     # Each line's segments lie on the true line (px, at the segments' end rows).
-    for side, segs in (("left", est.lines[:2]), ("right", est.lines[2:])):
+    half = len(est.lines) // 2  # segments_per_line segments for each line, the left line's first
+    assert half == BirdseyeTrackConfig().segments_per_line
+    for side, segs in (("left", est.lines[:half]), ("right", est.lines[half:])):
         truth = F.true_line_px(scene, side)
         for x1, y1, x2, y2 in segs:
             for x, y in ((x1, y1), (x2, y2)):

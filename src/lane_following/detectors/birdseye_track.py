@@ -66,6 +66,7 @@ _SHORT_EXTENT = 0.4  # a line seen over less than this share of the grid's lengt
 # Of two lines, one covering less than _PARALLEL_SHORT of the grid's length and one at least _PARALLEL_LONG: the
 # first is taken as the second's parallel through its cells (see _parallel).
 _PARALLEL_SHORT, _PARALLEL_LONG = 0.4, 0.4
+_REFIT_OUTLIER_SHARE = 0.05  # a fit whose candidates hold more outliers than this share is refitted on its inliers
 _SHORT_SLOPE_RIDGE = 0.05  # m^2 per point: the pull of a short line's direction toward its prior
 
 
@@ -138,6 +139,7 @@ class _Grid:
     near_rows: int  # the rows of the near half (the histogram's)
     border: Optional[np.ndarray]  # (bev_height, bev_width) bool: cells beside the input's left/right border
     empty: bool = False  # the ground the input sees lies beyond max_range_m: every frame is NO_LINES
+    inverse: Optional[np.ndarray] = None  # input-image pixel (homogeneous) -> ground (x, y, 1)
 
 
 def scaled_geometry(geometry: CameraGeometry, width: int, height: int) -> CameraGeometry:
@@ -172,7 +174,8 @@ def _shifted(c: np.ndarray, dy: float) -> np.ndarray:
 
 
 def robust_fit(t: np.ndarray, y: np.ndarray, order: int, huber_m: float, iterations: int,
-               ridge: float, slope_ridge: float = 0.0, slope_prior: float = 0.0) -> np.ndarray:
+               ridge: float, slope_ridge: float = 0.0, slope_prior: float = 0.0,
+               init: Optional[np.ndarray] = None) -> np.ndarray:
     """Huber IRLS fit of ``y = c0 + c1 t + c2 t^2`` (``c2 = 0`` for ``order`` 1).
 
     Args:
@@ -180,6 +183,8 @@ def robust_fit(t: np.ndarray, y: np.ndarray, order: int, huber_m: float, iterati
         ridge: weight of ``c2^2`` in the cost, per point (a prior of a straight line).
         slope_ridge, slope_prior: weight (per point) of ``(c1 - slope_prior)^2`` (a short piece of line fixes
             its direction poorly: it is pulled toward the guide's).
+        init: ``(3,)`` coefficients to weight the first solve by (the guide); None = unweighted.
+        iterations: weighted solves (at least 1; one more without ``init``).
 
     Returns:
         ``(3,)`` coefficients.
@@ -198,16 +203,25 @@ def robust_fit(t: np.ndarray, y: np.ndarray, order: int, huber_m: float, iterati
         reg[2, 2] = ridge * n + 1e-9
     prior = np.zeros(cols)
     prior[1] = slope_ridge * n * slope_prior
-    w = np.ones(n)
+    if init is None:
+        w = np.ones(n)
+        solves = max(1, iterations) + 1
+    else:
+        w = _huber_weights(np.abs(y - _poly(init, t)), huber_m)
+        solves = max(1, iterations)
     c = np.zeros(cols)
-    for _ in range(max(1, iterations) + 1):
+    for k in range(solves):
         Aw = A * w[:, None]
         c = np.linalg.solve(A.T @ Aw + reg, Aw.T @ y + prior)
-        r = np.abs(y - A @ c)
-        w = np.where(r <= huber_m, 1.0, huber_m / np.maximum(r, 1e-12))
+        if k + 1 < solves:
+            w = _huber_weights(np.abs(y - A @ c), huber_m)
     out = np.zeros(3)
     out[:cols] = c
     return out
+
+
+def _huber_weights(r: np.ndarray, k: float) -> np.ndarray:
+    return np.minimum(1.0, k / np.maximum(r, 1e-12))
 
 
 def _drop_border_runs(paint: np.ndarray, border: np.ndarray) -> np.ndarray:
@@ -358,7 +372,7 @@ class BirdseyeTrackDetector(LaneDetector):
         border[:, 1:] |= outside[:, :-1]
         border[:, :-1] |= outside[:, 1:]
         return _Grid(map1, map2, x_of_row, y_of_col, 0.5 * (x_near + x_far), x_near, x_far, H, near_rows,
-                     border if border.any() else None, empty)
+                     border if border.any() else None, empty, np.linalg.inv(H))
 
     def birdseye(self, image: np.ndarray) -> np.ndarray:
         """The remapped mask ``(bev_height_px, bev_width_px) uint8`` (row 0 farthest, column 0 leftmost)."""
@@ -393,7 +407,7 @@ class BirdseyeTrackDetector(LaneDetector):
                     continue
                 sel = np.abs(py - _poly(guide.coeffs, pt)) < self.limits()[0]
                 windows.append(("band", guide.coeffs))
-                found[s] = self._fit_line(pt[sel], py[sel], ri[sel], grid, float(guide.coeffs[1]))
+                found[s] = self._fit_line(pt[sel], py[sel], ri[sel], grid, float(guide.coeffs[1]), guide.coeffs)
         search = "guided" if guided and (found[LEFT] or found[RIGHT]) else "none"
         if found[LEFT] is None and found[RIGHT] is None:
             found = self._full_search(pt, py, ri, grid, windows)
@@ -405,7 +419,7 @@ class BirdseyeTrackDetector(LaneDetector):
         return est, dbg
 
     def _fit_line(self, t: np.ndarray, y: np.ndarray, rows: np.ndarray, grid: _Grid,
-                  slope_prior: float = 0.0) -> Optional[LineFit]:
+                  slope_prior: float = 0.0, init: Optional[np.ndarray] = None) -> Optional[LineFit]:
         """Robust fit of one line's candidate cells, or None when they are too few or too short.
 
         A line seen over less than ``_SHORT_EXTENT`` of the grid's length (a dash, a line cut by glare) is
@@ -414,19 +428,20 @@ class BirdseyeTrackDetector(LaneDetector):
         cfg = self.config  # type: BirdseyeTrackConfig
         if len(t) < max(cfg.min_points, cfg.poly_order + 1):
             return None
-        c = robust_fit(t, y, cfg.poly_order, cfg.huber_m, cfg.irls_iterations, cfg.curvature_ridge)
+        c = robust_fit(t, y, cfg.poly_order, cfg.huber_m, cfg.irls_iterations, cfg.curvature_ridge, init=init)
         inl = np.abs(y - _poly(c, t)) < cfg.inlier_m
         n = int(np.count_nonzero(inl))
         if n < cfg.min_points:
             return None
-        rows_in = np.unique(rows[inl])
-        coverage = len(rows_in) / float(len(grid.x_of_row))
+        hit = np.flatnonzero(np.bincount(rows[inl], minlength=len(grid.x_of_row)))
+        coverage = len(hit) / float(len(grid.x_of_row))
         if coverage < cfg.min_coverage:
             return None
-        x_lo = float(grid.x_of_row[rows_in.max()])
-        x_hi = float(grid.x_of_row[rows_in.min()])
+        x_lo = float(grid.x_of_row[hit[-1]])
+        x_hi = float(grid.x_of_row[hit[0]])
         short = (x_hi - x_lo) < _SHORT_EXTENT * (grid.x_far - grid.x_near)
-        if n < len(t) or short:  # refit on the inliers alone: the outliers' Huber pull is gone
+        # Refit on the inliers alone where outliers were many (their Huber pull is gone then), or a short line.
+        if n < (1.0 - _REFIT_OUTLIER_SHARE) * len(t) or short:
             order = 1 if short else cfg.poly_order
             c = robust_fit(t[inl], y[inl], order, cfg.huber_m, cfg.irls_iterations, cfg.curvature_ridge,
                            _SHORT_SLOPE_RIDGE if short else 0.0, slope_prior)
@@ -591,8 +606,9 @@ class BirdseyeTrackDetector(LaneDetector):
             fit = found[s]
             assert fit is not None
             xs = np.linspace(fit.x_lo, fit.x_hi, pieces + 1)
-            pts = [self._to_image(grid, float(x), float(_poly(fit.coeffs, np.array(x - grid.x_ref)))) for x in xs]
-            segs.extend((pts[k][0], pts[k][1], pts[k + 1][0], pts[k + 1][1]) for k in range(pieces))
+            q = grid.homography @ np.stack([xs, _poly(fit.coeffs, xs - grid.x_ref), np.ones_like(xs)])
+            u, v = (q[:2] / np.where(q[2] > 1e-9, q[2], np.nan)).tolist()
+            segs.extend((u[k], v[k], u[k + 1], v[k + 1]) for k in range(pieces))
         status = LaneStatus.TWO_LINES if len(seen) == 2 else LaneStatus.ONE_LINE
         if not (math.isfinite(cx) and math.isfinite(cy)):
             return LaneEstimate.none(w, h), lines
@@ -610,8 +626,7 @@ class BirdseyeTrackDetector(LaneDetector):
 
     def _row_ground_x(self, grid: _Grid, row: float) -> float:
         """Forward distance (m) that input row ``row`` sees (rows are lines of constant distance: no roll)."""
-        Hi = np.linalg.inv(grid.homography)
-        q = Hi @ np.array([0.0, row, 1.0])  # any column: a row sees one distance
+        q = grid.inverse @ np.array([0.0, row, 1.0])  # any column: a row sees one distance
         if q[2] == 0.0 or not np.isfinite(q).all():
             return grid.x_ref
         x = float(q[0] / q[2])
@@ -660,8 +675,7 @@ class BirdseyeTrackDetector(LaneDetector):
             pts = np.array([cell(x, y) for x, y in zip(xs, ys)], np.int32)
             cv2.polylines(top, [pts], False, colour, 2)
         if est.has_center:
-            Hi = np.linalg.inv(grid.homography)
-            q = Hi @ np.array([est.cx, est.cy, 1.0])
+            q = grid.inverse @ np.array([est.cx, est.cy, 1.0])
             if abs(q[2]) > 1e-12:
                 cv2.circle(top, cell(float(q[0] / q[2]), float(q[1] / q[2])), 5, common.WHITE, -1)
         cv2.putText(top, "%s %.1f-%.1f m" % (self.last_search, grid.x_near, grid.x_far), (4, 14),
