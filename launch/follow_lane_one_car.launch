@@ -15,7 +15,8 @@
   <arg name="lane_name" default="eastbound"/>
   <arg name="measure_comfort" default="false"/>     <!-- comfort_metrics node + a rosbag of its topics -->
   <arg name="vehicle" default="sim"/>               <!-- sim | dbw -->
-  <!-- preset: a setting (reu = the original's values, course = ours on Lot H) or a YAML file -->
+  <!-- preset: a setting (reu = the original's values, course = ours on Lot H) or a YAML file; birdseye_track has
+       no reu preset (the original had no such detector): give it preset:=course or beyond -->
   <arg name="preset" default="reu"/>
   <arg name="mode" default="dbw"/>                  <!-- dbw (SteeringCmd + UlcCmd) | twist (cmd_vel) -->
   <arg name="camera_source" default="/dev/video0"/>
