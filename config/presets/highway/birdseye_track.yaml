@@ -34,3 +34,5 @@ lane_detector:
   width_tolerance_m: 0.8
   window_half_m: 0.5
   search_half_m: 0.6
+  # a 3 m dash 9 m from the next is 3-10 % of the 6-40 m grid's rows: 5 % keeps one (12 % on the course camera)
+  min_coverage: 0.05
