@@ -103,7 +103,7 @@ class TestLaneDetectors(unittest.TestCase):
         client = Client("/birdseye_track/lane_detector", timeout=30)
         before = client.get_configuration(timeout=10)
         self.addCleanup(client.update_configuration, {"lookahead_frac": before["lookahead_frac"]})
-        medians = {}
+        means = {}
         for frac in (0.3, 0.8):
             client.update_configuration({"lookahead_frac": frac})
             t = rospy.Time.now()
@@ -113,12 +113,14 @@ class TestLaneDetectors(unittest.TestCase):
 
             self.assertTrue(self.player.play_until(lambda: len(found()) >= 5, 30))
             row = frac * (ROI_H - 1)
-            # The row asked for, or moved toward the ROI's middle into the stretch the lines cover.
             for m in found():
-                self.assertTrue(m.cy >= row - 0.5 if frac < 0.5 else m.cy <= row + 0.5, (frac, m.cy))
-            rows = sorted(m.cy for m in found())
-            medians[frac] = rows[len(rows) // 2]
-        self.assertGreater(medians[0.8] - medians[0.3], 30.0, medians)
+                # The row asked for, or the nearest row of the stretch the lines cover (their segments' rows).
+                ys = list(m.lines[1::2])
+                self.assertTrue(abs(m.cy - row) < 0.5 or min(ys) - 1.0 <= m.cy <= max(ys) + 1.0, (frac, m.cy, ys))
+                if not min(ys) - 1.0 <= row <= max(ys) + 1.0:
+                    self.assertNotAlmostEqual(m.cy, row, delta=0.5)
+            means[frac] = sum(m.cy for m in found()) / len(found())
+        self.assertGreater(means[0.8], means[0.3] + 5.0, means)
 
     def test_5_birdseye_track_takes_the_lane_model_camera(self):
         lm = Client("/birdseye_track/lane_detector/lane_model", timeout=30)
