@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any, Dict, List, Optional, Tuple
+from typing import Any, List, Optional, Tuple
 
 import cv2
 import numpy as np
@@ -681,10 +681,3 @@ class BirdseyeTrackDetector(LaneDetector):
         cv2.putText(top, "%s %.1f-%.1f m" % (self.last_search, grid.x_near, grid.x_far), (4, 14),
                     cv2.FONT_HERSHEY_SIMPLEX, 0.45, common.CYAN, 1, cv2.LINE_AA)
         return common.side_by_side(canvas, top)
-
-
-def describe(detector: BirdseyeTrackDetector) -> Dict[str, Any]:
-    """The detector's grid and state in plain numbers (for tests and the CLI)."""
-    g = detector._grid
-    return {"width_m": detector._width, "missed": list(detector._missed), "search": detector.last_search,
-            "x_near": None if g is None else g.x_near, "x_far": None if g is None else g.x_far}
