@@ -4,5 +4,6 @@
 # cfg/VehicleController.cfg). The paper's steering law, no tracker: `lanefollow trial -a birdseye_track
 # --preset course`; with the tracker and pure pursuit: the "beyond" setting. Format: src/lane_following/presets.py.
 vehicle_controller:
-  # the centre is reported at the ROI's middle row, as DBSCAN's (0.65 there)
-  sensitivity: 0.65
+  # the paper's law on the centre at the ROI's middle row; 2 laps inner at 1.5 m/s, mean / max |cte|: 0.65 (DBSCAN's)
+  # 0.227 / 0.627 m over 5 laps, 0.5 0.168 / 0.446 m, 0.4 0.118 / 0.322 m; 0.9 and 1.2 left the lane
+  sensitivity: 0.4
