@@ -105,10 +105,27 @@ def test_one_line_seen_as_one_line(name: str, case_name: str) -> None:
 
 def test_largest_contour_follows_the_configured_side() -> None:
     case = F.case("left_only")
-    assert run_case("largest_contour", case).status == LaneStatus.NO_LINES
+    # The paper's detector (no fallback) sees nothing in the right half.
+    assert run_case("largest_contour", case, {"other_side_fallback": False}).status == LaneStatus.NO_LINES
     est = run_case("largest_contour", case, {"follow_side": "left"})
     assert est.status == LaneStatus.ONE_LINE
     assert abs(error_px(est, case.scene)) <= TOLERANCE_PX["largest_contour"]
+
+
+@pytest.mark.parametrize("follow_side,case_name", [("right", "left_only"), ("left", "right_only")])
+def test_largest_contour_falls_back_to_the_other_line_with_the_offset_mirrored(follow_side: str,
+                                                                                 case_name: str) -> None:
+    """The followed line is missing (glare, worn paint): the other half's line gives the centre, offset toward
+    the lane from that side."""
+    case = F.case(case_name)
+    est = run_case("largest_contour", case, {"follow_side": follow_side})
+    assert est.status == LaneStatus.ONE_LINE
+    assert abs(error_px(est, case.scene)) <= TOLERANCE_PX["largest_contour"]
+    # With both lines present the followed side still wins (the fallback changes nothing there).
+    both = F.case("straight_solid")
+    a = run_case("largest_contour", both, {"follow_side": follow_side})
+    b = run_case("largest_contour", both, {"follow_side": follow_side, "other_side_fallback": False})
+    assert a == dataclasses.replace(b, processing_ms=a.processing_ms)
 
 
 def test_largest_contour_static_offset_is_applied_toward_the_lane() -> None:
@@ -457,3 +474,85 @@ def test_two_line_centre_modes() -> None:
     fits2 = [common.fit_x_of_y(upper), fits[1]]
     cx, cy = common.two_line_centre([upper, dash], fits2, "common_row")
     assert cy == pytest.approx(80.0) and cx == pytest.approx(0.5 * (320.0 + 180.0))
+
+
+# K-Means alternate bands: the search row alone misses lanes wider than the view there, and rows washed out by
+# glare; the nearest other band that shows the lane gives it (alt_bands; 0 = the paper's single band).
+
+def _blank_band(mask: np.ndarray, det) -> np.ndarray:
+    """``mask`` with the search band and 20 rows around it erased (glare or a gap in the paint there)."""
+    row = det._search_rows(mask.shape[0])[0]
+    out = mask.copy()
+    out[max(0, row - 20): row + 21] = 0
+    return out
+
+
+def test_kmeans_width_scale_follows_the_perspective_of_the_course_camera() -> None:
+    """Lane width in px at a row over the width at the search row, against the exact drawing of a 3 m lane."""
+    det = create("kmeans")
+    left, right = F.true_line_px(F.BASE, "left"), F.true_line_px(F.BASE, "right")
+    width = right - left
+    h = len(width)
+    row = det._search_rows(h)[0]
+    for y in (10, 60, 200, 250):
+        assert det.width_scale(y, h) == pytest.approx(width[y] / width[row], rel=0.02)
+    assert det.width_scale(row, h) == 1.0
+
+
+def test_kmeans_wide_lane_is_found_on_a_higher_band() -> None:
+    """A 4.2 m lane: both lines lie outside the 640 px ROI at the search row, inside it higher up."""
+    scene = dataclasses.replace(F.BASE, lane_width_m=4.2, left="solid")
+    mask = F.lane_mask(scene)
+    paper = create("kmeans", {"alt_bands": 0}).detect(mask).estimate
+    assert paper.status == LaneStatus.NO_LINES
+    det = create("kmeans")
+    est = det.detect(mask).estimate
+    assert est.status == LaneStatus.TWO_LINES and est.cy < det._search_rows(mask.shape[0])[0]
+    assert abs(error_px(est, scene)) <= TOLERANCE_PX["kmeans"]
+    # The lane width is learnt, projected to the search row: a right line alone there (the car moved right
+    # and the left line left the view) then gives the centre with the wide lane's width, not the assumed 3 m.
+    moved = dataclasses.replace(scene, lateral_m=0.6)
+    right_only = F.lane_mask(dataclasses.replace(moved, left="none"))
+    est = det.detect(right_only).estimate
+    assert est.status in (LaneStatus.ONE_LINE, LaneStatus.TWO_LINES)
+    assert abs(error_px(est, moved)) <= 3.0 * TOLERANCE_PX["kmeans"]
+    fresh = create("kmeans", {"alt_bands": 0}).detect(right_only).estimate  # the assumed 3 m lane width
+    assert abs(error_px(fresh, moved)) > 20.0
+
+
+def test_kmeans_one_line_on_another_band_uses_the_lane_width_at_that_row() -> None:
+    """No paint in the search band (glare), one line elsewhere: the other line is assumed at the width of the
+    lane at that band's row (it narrows toward the horizon), not at the search row's."""
+    case = F.case("left_only")
+    det = create("kmeans")
+    mask = _blank_band(case.mask, det)
+    assert create("kmeans", {"alt_bands": 0}).detect(mask).estimate.status == LaneStatus.NO_LINES
+    est = det.detect(mask).estimate
+    assert est.status == LaneStatus.ONE_LINE
+    assert abs(error_px(est, case.scene)) <= 4.0
+    # Without the perspective scaling (horizon far above: every row the search row's width) it is well off.
+    flat = create("kmeans", {"horizon_row_frac": -20.0}).detect(mask).estimate
+    assert abs(error_px(flat, case.scene)) > 15.0
+
+
+def test_kmeans_two_lines_on_another_band_win_over_one_line_in_the_search_band() -> None:
+    """A dash gap at the search row leaves the edge line alone there: the nearest band showing both lines
+    gives a measured centre (alt_on_one_line), not one built from an assumed line."""
+    scene = dataclasses.replace(F.BASE, lateral_m=0.2, left="solid")
+    mask = F.lane_mask(scene)
+    det = create("kmeans")
+    row = det._search_rows(mask.shape[0])[0]
+    mask[row - 20: row + 21, : mask.shape[1] // 2] = 0  # the left line gone around the search row
+    est = det.detect(mask).estimate
+    assert est.status == LaneStatus.TWO_LINES and est.cy != row
+    assert abs(error_px(est, scene)) <= TOLERANCE_PX["kmeans"]
+    only = create("kmeans", {"alt_on_one_line": False}).detect(mask).estimate
+    assert only.status == LaneStatus.ONE_LINE and only.cy == row
+
+
+def test_kmeans_alternate_bands_change_nothing_when_the_search_band_shows_two_lines() -> None:
+    for name in TWO_LINE_CASES:
+        case = F.case(name)
+        a = run_case("kmeans", case)
+        b = run_case("kmeans", case, {"alt_bands": 0})
+        assert a == dataclasses.replace(b, processing_ms=a.processing_ms), name

@@ -24,7 +24,8 @@ ORIGINAL = {
     "largest_contour": {
         "preprocessor": GENERIC,
         "lane_detector": {"dilate_kernel_px": 5, "dilate_iterations": 3, "follow_side": "right",
-                          "search_half_only": True, "offset_top_frac": 180.0 / W, "offset_bottom_frac": 180.0 / W},
+                          "search_half_only": True, "offset_top_frac": 180.0 / W, "offset_bottom_frac": 180.0 / W,
+                          "other_side_fallback": False},
     },
     "lsrl": {
         "preprocessor": {"preprocessor_mode": "generic", "crop_top_frac": 0.5, "blur_enable": False,
@@ -38,7 +39,7 @@ ORIGINAL = {
     "kmeans": {
         "preprocessor": GENERIC,
         "lane_detector": {"search_row_frac": 0.5, "band_half_frac": 0.0, "min_lane_gap_frac": 100.0 / W,
-                          "min_run_px": 1, "max_run_frac": 1.0, "max_white_frac": 1.0},
+                          "min_run_px": 1, "max_run_frac": 1.0, "max_white_frac": 1.0, "alt_bands": 0},
     },
     "dbscan": {
         "preprocessor": GENERIC,

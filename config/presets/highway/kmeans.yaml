@@ -26,3 +26,6 @@ lane_detector:
   column_min_frac: 0.0
   min_run_px: 4
   lane_width_frac: 0.38
+  # The vanishing point at ~59 % of the frame height lies 0.04 / 0.29 of the ROI's height above it: lane widths
+  # on the alternate bands (alt_bands) scale with the distance to that row.
+  horizon_row_frac: -0.14

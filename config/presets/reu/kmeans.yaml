@@ -19,6 +19,7 @@ lane_detector:
   min_run_px: 1  # no run filter
   max_run_frac: 1.0  # no run filter
   max_white_frac: 1.0  # no saturation filter
+  alt_bands: 0  # the original searched its one row only
 vehicle_controller:
   speed: 1.0  # pin: speed 1.0 (0-5)
   sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law (the course preset uses 0.65)

@@ -17,6 +17,7 @@ lane_detector:
   search_half_only: true  # pin: right half of the image
   offset_top_frac: 0.28125  # from_right_offset 180 px at 640 px width, constant over the rows
   offset_bottom_frac: 0.28125  # from_right_offset 180 px at 640 px width
+  other_side_fallback: false  # the original reported no line when its half had none
 vehicle_controller:
   speed: 1.0  # pin: speed 1.0 (0-5)
   sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law (the course preset uses 0.7)

@@ -8,6 +8,12 @@ ignored. When the centroids are closer than a minimum lane gap only one line is 
 line on its side (relative to the previous centre) and the other line is kept from the previous frame,
 as in the REU node. With no white pixels at all, the previous centroids are reused (status HELD).
 
+Beyond the paper (``alt_bands`` > 0; the ``reu`` preset sets 0): when the search band shows no two lines
+(a lane wider than the view at that row, a dash gap, a glare blob over the row), the nearest of a few other
+bands above and below that does gives the lane at its own row; lane widths and the minimum gap there scale
+with the row's distance to the horizon (``horizon_row_frac``, flat ground), and the lane width learnt there
+is carried to the search row. With no paint in the search band at all, the nearest band with one line does.
+
 State (cleared by :meth:`KMeansDetector.reset`): the previous left and right centroids (px), which of
 them (if any) was assumed from the lane width rather than seen, the last measured lane width (px), and
 the count of consecutive HELD frames.
@@ -46,6 +52,10 @@ class KMeansConfig(ConfigBase):
     warm_start: bool = cfg_field(True)
     max_held_frames: int = cfg_field(30, 0, 10000)
     row_fit: bool = cfg_field(False)
+    alt_bands: int = cfg_field(3, 0, 20)
+    alt_band_step_frac: float = cfg_field(0.12, 0.01, 1.0)
+    alt_on_one_line: bool = cfg_field(True)
+    horizon_row_frac: float = cfg_field(-1.12, -20.0, 0.99)
 
 
 def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
@@ -145,7 +155,7 @@ class KMeansDetector(LaneDetector):
             ys = ys[pick] if len(ys) else ys
         return xs, ys, all_x, False
 
-    def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int) -> np.ndarray:
+    def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int, warm: bool = True) -> np.ndarray:
         """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``.
 
         With ``row_fit`` (``ys`` given), each centroid is its cluster's least-squares line ``x(y)`` at the
@@ -156,7 +166,7 @@ class KMeansDetector(LaneDetector):
             # K-Means cannot make two clusters of one distinct value.
             return np.array([self._x_at_row(xs, ys, row)])
         init = "k-means++"  # type: object
-        if self.config.warm_start and self._left is not None and self._right is not None \
+        if warm and self.config.warm_start and self._left is not None and self._right is not None \
                 and self._right > self._left:
             init = np.array([[self._left], [self._right]])
         km = KMeans(n_clusters=2, init=init, n_init=1, algorithm="lloyd", random_state=RANDOM_STATE)
@@ -184,30 +194,114 @@ class KMeansDetector(LaneDetector):
         row, r0, r1 = self._search_rows(h)
         xs, ys, all_x, saturated = self._points(image, r0, r1)
         centres = np.zeros(0)
-        if len(xs) == 0:
-            est = self._held_estimate(image, row)
-        else:
-            self._held = 0
+        est = None  # type: Optional[LaneEstimate]
+        band = (r0, r1)
+        if len(xs):
             centres = self._centroids(xs, ys, row)
-            gap = cfg.min_lane_gap_frac * w
-            if len(centres) == 2 and centres[1] - centres[0] >= gap and centres[1] - centres[0] > 0:
+            if self._two_lines(centres, w, 1.0):
+                self._held = 0
                 self._left, self._right = float(centres[0]), float(centres[1])
                 self._lane_width = self._right - self._left
                 self._assumed = None
-                status = LaneStatus.TWO_LINES
-            else:
-                side = self._one_line(self._x_at_row(xs, ys, row), w)
-                status = LaneStatus.ONE_LINE
+                est = self._two_line_estimate(image, row, r0, r1)
+        if est is None and cfg.alt_bands > 0 and (len(xs) == 0 or cfg.alt_on_one_line):
+            alt = self._alternate(image, row, len(xs) > 0)
+            if alt is not None:
+                est, band, xs, all_x, centres = alt
+        if est is None and len(xs):
+            self._held = 0
+            side = self._one_line(self._x_at_row(xs, ys, row), w)
             assert self._left is not None and self._right is not None
-            cx = 0.5 * (self._left + self._right)
-            lines = ((self._left, float(r0), self._left, float(r1 - 1)),
-                     (self._right, float(r0), self._right, float(r1 - 1)))
-            if status == LaneStatus.ONE_LINE:
-                seen = self._right if side == "right" else self._left
-                lines = ((seen, float(r0), seen, float(r1 - 1)),)
-            est = common.make_estimate(status, cx, row, image, lines)
-        dbg = self._draw(image, est, r0, r1, xs, all_x, centres, saturated) if debug else None
+            seen = self._right if side == "right" else self._left
+            est = common.make_estimate(LaneStatus.ONE_LINE, 0.5 * (self._left + self._right), row, image,
+                                       ((seen, float(r0), seen, float(r1 - 1)),))
+        if est is None:
+            est = self._held_estimate(image, row)
+        dbg = self._draw(image, est, band[0], band[1], xs, all_x, centres, saturated) if debug else None
         return est, dbg
+
+    def _two_lines(self, centres: np.ndarray, w: int, scale: float) -> bool:
+        """Whether sorted centroids are two lines: at least the minimum lane gap (at a row of width ``scale``) apart."""
+        gap = self.config.min_lane_gap_frac * w * scale
+        return len(centres) == 2 and centres[1] - centres[0] >= gap and centres[1] - centres[0] > 0
+
+    def _two_line_estimate(self, image: np.ndarray, row: int, r0: int, r1: int) -> LaneEstimate:
+        assert self._left is not None and self._right is not None
+        lines = ((self._left, float(r0), self._left, float(r1 - 1)),
+                 (self._right, float(r0), self._right, float(r1 - 1)))
+        return common.make_estimate(LaneStatus.TWO_LINES, 0.5 * (self._left + self._right), row, image, lines)
+
+    def width_scale(self, y: float, h: int) -> float:
+        """Lane width in the image at row ``y`` over the lane width at the search row (flat ground, pinhole).
+
+        A fixed width on the ground spans pixels in proportion to the row's distance below the horizon
+        (``horizon_row_frac``); 1.0 at the search row; at least 0.05 (a row at or above the horizon).
+        """
+        yh = self.config.horizon_row_frac * (h - 1)
+        row = self._search_rows(h)[0]
+        if row - yh <= 1e-6:
+            return 1.0
+        return max(0.05, (y - yh) / (row - yh))
+
+    def _alternate(self, image: np.ndarray, row: int, have_main: bool
+                   ) -> Optional[Tuple[LaneEstimate, Tuple[int, int], np.ndarray, np.ndarray, np.ndarray]]:
+        """The lane from the nearest other band when the search band shows no two lines.
+
+        Bands ``alt_band_step_frac`` of the height apart above and below the search row, nearest first (above
+        before below). The first band whose centroids are two lines (the minimum gap scaled to its row) gives a
+        ``TWO_LINES`` estimate at its row, and the lane width and lines at the search row projected from it
+        (the lines' vanishing point assumed at the image's centre column) become the state, marked assumed:
+        a line seen later at the search row replaces them. Without such a band, and only when the search
+        band has no paint at all, the nearest band with paint gives ``ONE_LINE`` (the other line at the lane
+        width scaled to that row; the state is not changed). None: no band helps.
+
+        Returns:
+            (estimate, (r0, r1) of the band used, its points' x, its white columns' x, its centroids).
+        """
+        cfg = self.config
+        h, w = image.shape
+        step = max(1, int(round(cfg.alt_band_step_frac * (h - 1))))
+        half = int(round(cfg.band_half_frac * h))
+        one = None  # type: Optional[Tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray]]
+        for k in range(1, cfg.alt_bands + 1):
+            for y in (row - k * step, row + k * step):
+                if y < 0 or y > h - 1:
+                    continue
+                a0, a1 = max(0, y - half), min(h, y + half + 1)
+                xs, ys, all_x, _ = self._points(image, a0, a1)
+                if len(xs) == 0:
+                    continue
+                scale = self.width_scale(y, h)
+                centres = self._centroids(xs, ys, y, warm=False)
+                if self._two_lines(centres, w, scale):
+                    self._held = 0
+                    left, right = float(centres[0]), float(centres[1])
+                    vx = (w - 1) / 2.0
+                    width = (right - left) / scale
+                    mid = vx + (0.5 * (left + right) - vx) / scale
+                    self._lane_width = width
+                    self._left, self._right = mid - 0.5 * width, mid + 0.5 * width
+                    self._assumed = "both"
+                    lines = ((left, float(a0), left, float(a1 - 1)), (right, float(a0), right, float(a1 - 1)))
+                    est = common.make_estimate(LaneStatus.TWO_LINES, 0.5 * (left + right), y, image, lines)
+                    return est, (a0, a1), xs, all_x, centres
+                if one is None:
+                    one = (y, a0, a1, xs, ys, all_x)
+        if one is None or have_main:
+            return None
+        y, a0, a1, xs, ys, all_x = one
+        self._held = 0
+        x = self._x_at_row(xs, ys, y)
+        scale = self.width_scale(y, h)
+        width = (self._lane_width if self._lane_width is not None else cfg.lane_width_frac * w) * scale
+        if self._left is not None and self._right is not None:
+            vx = (w - 1) / 2.0
+            ref = vx + (0.5 * (self._left + self._right) - vx) * scale
+        else:
+            ref = (w - 1) / 2.0
+        cx = x - 0.5 * width if x > ref else x + 0.5 * width
+        est = common.make_estimate(LaneStatus.ONE_LINE, cx, y, image, ((x, float(a0), x, float(a1 - 1)),))
+        return est, (a0, a1), xs, all_x, np.array([x])
 
     def _one_line(self, x: float, w: int) -> str:
         """Update the side the single line ``x`` lies on; keep (or assume) the other line; return the side."""
@@ -222,14 +316,14 @@ class KMeansDetector(LaneDetector):
             self._right = x
             # Keep a left line seen earlier (the REU node's behaviour) while it still lies left of the
             # new right line; an assumed one is re-assumed from the new line, so it cannot go stale.
-            if self._left is None or self._assumed == "left" or x - self._left < max(gap, 1.0):
+            if self._left is None or self._assumed in ("left", "both") or x - self._left < max(gap, 1.0):
                 self._left = x - max(width, 1.0)
                 self._assumed = "left"
             elif self._assumed == "right":
                 self._assumed = None
             return "right"
         self._left = x
-        if self._right is None or self._assumed == "right" or self._right - x < max(gap, 1.0):
+        if self._right is None or self._assumed in ("right", "both") or self._right - x < max(gap, 1.0):
             self._right = x + max(width, 1.0)
             self._assumed = "right"
         elif self._assumed == "left":

@@ -35,6 +35,7 @@ class LargestContourConfig(ConfigBase):
     min_area_frac: float = cfg_field(0.002, 0.0, 0.5)
     offset_top_frac: float = cfg_field(0.28, 0.0, 1.0)
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
+    other_side_fallback: bool = cfg_field(True)
 
     def check(self) -> None:
         if self.follow_side not in FOLLOW_SIDES:
@@ -89,16 +90,17 @@ class LargestContourDetector(LaneDetector):
                 x0 = w // 2
             else:
                 x1 = w - w // 2
-        region = self._dilated(image, x0, x1)
-        # findContours leaves its input alone since OpenCV 3.2 (the contract test checks it).
-        contours, _ = cv2.findContours(np.ascontiguousarray(region), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
-        best = None
-        best_area = -1.0
-        for c in contours:
-            area = cv2.contourArea(c)
-            if area > best_area:
-                best, best_area = c, area
+        side = cfg.follow_side
+        best, best_area = self._largest(image, x0, x1)
         min_area = cfg.min_area_frac * h * w
+        if (best is None or best_area < min_area) and cfg.search_half_only and cfg.other_side_fallback:
+            # The followed line is not in its half (washed out by glare, worn away, out of view in a
+            # corner): follow the other lane line in the other half, with the offset mirrored.
+            o0, o1 = (0, w - w // 2) if side == "right" else (w // 2, w)
+            other, other_area = self._largest(image, o0, o1)
+            if other is not None and other_area >= min_area:
+                best, best_area, x0 = other, other_area, o0
+                side = "left" if side == "right" else "right"
         if best is None or best_area < min_area:
             est = LaneEstimate.none(w, h)
             return est, (self._draw(image, est, None, None) if debug else None)
@@ -112,10 +114,24 @@ class LargestContourDetector(LaneDetector):
             lx, ly = float(pts[:, 0].mean()), float(pts[:, 1].mean())
         offset = common.lane_offset_px(ly, h, w, cfg.offset_top_frac, cfg.offset_bottom_frac)
         # Right-hand traffic, right line followed: the lane centre is to its left.
-        cx = lx - offset if cfg.follow_side == "right" else lx + offset
+        cx = lx - offset if side == "right" else lx + offset
         line = self._contour_line(best)
         est = common.make_estimate(LaneStatus.ONE_LINE, cx, ly, image, (line,))
         return est, (self._draw(image, est, best, (lx, ly)) if debug else None)
+
+    def _largest(self, image: np.ndarray, x0: int, x1: int) -> Tuple[Optional[np.ndarray], float]:
+        """The largest external contour of the dilated columns ``x0:x1`` (column offset ``x0`` not added) and its
+        area (None, -1.0: none)."""
+        region = self._dilated(image, x0, x1)
+        # findContours leaves its input alone since OpenCV 3.2 (the contract test checks it).
+        contours, _ = cv2.findContours(np.ascontiguousarray(region), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        best = None
+        best_area = -1.0
+        for c in contours:
+            area = cv2.contourArea(c)
+            if area > best_area:
+                best, best_area = c, area
+        return best, best_area
 
     @staticmethod
     def _contour_line(contour: np.ndarray) -> Tuple[float, float, float, float]:
