@@ -56,6 +56,8 @@ class KMeansConfig(ConfigBase):
     alt_band_step_frac: float = cfg_field(0.12, 0.01, 1.0)
     alt_on_one_line: bool = cfg_field(True)
     horizon_row_frac: float = cfg_field(-1.12, -20.0, 0.99)
+    alt_width_min: float = cfg_field(0.6, 0.0, 10.0)
+    alt_width_max: float = cfg_field(1.7, 0.0, 10.0)
 
 
 def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
@@ -248,7 +250,9 @@ class KMeansDetector(LaneDetector):
         """The lane from the nearest other band when the search band shows no two lines.
 
         Bands ``alt_band_step_frac`` of the height apart above and below the search row, nearest first (above
-        before below). The first band whose centroids are two lines (the minimum gap scaled to its row) gives a
+        before below). The first band whose centroids are two lines (the minimum gap scaled to its row) at a
+        plausible lane width (``alt_width_min`` .. ``alt_width_max`` times ``lane_width_frac`` scaled to the row:
+        a shadow edge or a piece of the next lane beside a line is not a lane) gives a
         ``TWO_LINES`` estimate at its row, and the lane width and lines at the search row projected from it
         (the lines' vanishing point assumed at the image's centre column) become the state, marked assumed:
         a line seen later at the search row replaces them. Without such a band, and only when the search
@@ -273,7 +277,9 @@ class KMeansDetector(LaneDetector):
                     continue
                 scale = self.width_scale(y, h)
                 centres = self._centroids(xs, ys, y, warm=False)
-                if self._two_lines(centres, w, scale):
+                expected = cfg.lane_width_frac * w * scale
+                if self._two_lines(centres, w, scale) and \
+                        cfg.alt_width_min * expected <= centres[1] - centres[0] <= cfg.alt_width_max * expected:
                     self._held = 0
                     left, right = float(centres[0]), float(centres[1])
                     vx = (w - 1) / 2.0
