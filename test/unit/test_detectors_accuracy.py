@@ -556,3 +556,24 @@ def test_kmeans_alternate_bands_change_nothing_when_the_search_band_shows_two_li
         a = run_case("kmeans", case)
         b = run_case("kmeans", case, {"alt_bands": 0})
         assert a == dataclasses.replace(b, processing_ms=a.processing_ms), name
+
+
+def test_kmeans_drops_flat_blobs_such_as_sunlit_strips_between_tree_shadows() -> None:
+    """A bright strip across the lane at a shallow angle (between two tree shadows) crosses the search band as a
+    run as narrow as paint; the slope limit drops it, so it is not taken for the left line."""
+    scene = dataclasses.replace(F.BASE, left="none")
+    mask = F.lane_mask(scene)
+    det = create("kmeans")
+    row = det._search_rows(mask.shape[0])[0]
+    strip = np.zeros_like(mask)
+    # 10 px thick, dy/dx = 0.25 (14 deg), from x = 40 to 260 around the search row
+    for x in range(40, 260):
+        y = int(round(row - 25 + 0.25 * (x - 40)))
+        strip[max(0, y - 5): y + 5, x] = 255
+    mask = np.maximum(mask, strip)
+    flat = create("kmeans", {"min_abs_slope": 0.0}).detect(mask).estimate
+    assert flat.status == LaneStatus.TWO_LINES  # the strip taken for the left line
+    assert abs(error_px(flat, scene)) > 40.0
+    est = det.detect(mask).estimate
+    assert est.status == LaneStatus.ONE_LINE
+    assert abs(error_px(est, scene)) <= 4.0

@@ -24,6 +24,7 @@ import math
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
+import cv2
 import numpy as np
 from sklearn.cluster import KMeans
 
@@ -56,6 +57,8 @@ class KMeansConfig(ConfigBase):
     alt_band_step_frac: float = cfg_field(0.12, 0.01, 1.0)
     alt_on_one_line: bool = cfg_field(True)
     horizon_row_frac: float = cfg_field(-1.12, -20.0, 0.99)
+    min_abs_slope: float = cfg_field(0.5, 0.0, 100.0)
+    slope_window_frac: float = cfg_field(0.06, 0.0, 0.5)
     alt_width_min: float = cfg_field(0.6, 0.0, 10.0)
     alt_width_max: float = cfg_field(1.7, 0.0, 10.0)
 
@@ -127,6 +130,8 @@ class KMeansDetector(LaneDetector):
         cfg = self.config
         w = image.shape[1]
         band = image[r0:r1] > 0
+        if cfg.min_abs_slope > 0.0:
+            band = self._steep_only(image, r0, r1, band)
         white_per_row = np.count_nonzero(band, axis=1)
         all_x = np.flatnonzero(band.any(axis=0))
         # A row mostly white is glare or a puddle, not paint: drop it.
@@ -156,6 +161,39 @@ class KMeansDetector(LaneDetector):
             xs = xs[pick]
             ys = ys[pick] if len(ys) else ys
         return xs, ys, all_x, False
+
+    def _steep_only(self, image: np.ndarray, r0: int, r1: int, band: np.ndarray) -> np.ndarray:
+        """``band`` (rows ``r0:r1`` of the mask, bool) without the white blobs that lie flatter than a lane line.
+
+        Each 8-connected white blob of a window ``slope_window_frac`` of the height taller than the band on
+        each side is kept when its pixels' least-squares line ``x(y)`` has ``|dy/dx| >= min_abs_slope``:
+        lane lines run toward the horizon, while a sunlit strip between tree shadows, a shadow's edge, a stop
+        bar or a crosswalk stripe lies across the road (DBSCAN's Hough segments pass the same slope limit).
+        """
+        cfg = self.config
+        h = image.shape[0]
+        m = int(round(cfg.slope_window_frac * h))
+        w0, w1 = max(0, r0 - m), min(h, r1 + m)
+        window = (image[w0:w1] > 0).astype(np.uint8)
+        n, labels = cv2.connectedComponents(window, connectivity=8)
+        if n <= 1:
+            return band
+        lab = labels.ravel()
+        yy, xx = np.indices(window.shape)
+        on = lab > 0
+        lab, xf, yf = lab[on], xx.ravel()[on].astype(np.float64), yy.ravel()[on].astype(np.float64)
+        cnt = np.bincount(lab, minlength=n).astype(np.float64)
+        cnt[0] = 1.0
+        sx, sy = np.bincount(lab, xf, n), np.bincount(lab, yf, n)
+        mx, my = sx / cnt, sy / cnt
+        syy = np.bincount(lab, yf * yf, n) / cnt - my * my
+        sxy = np.bincount(lab, xf * yf, n) / cnt - mx * my
+        # The blob's x as a least-squares line of y, x = a y + b: a = cov(x, y) / var(y) is its dx/dy (a thick
+        # upright line has a ~ 0 whatever its width; a strip at |dy/dx| = 0.25 has |a| = 4). A blob of one or
+        # two rows cannot be judged: kept (the run filters see it).
+        steep = (syy < 0.5) | (np.abs(sxy) * cfg.min_abs_slope <= syy)
+        steep[0] = False
+        return band & steep[labels[r0 - w0: r1 - w0]]
 
     def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int, warm: bool = True) -> np.ndarray:
         """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``.
