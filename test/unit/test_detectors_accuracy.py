@@ -197,7 +197,22 @@ def test_kmeans_centroids_closer_than_the_gap_are_one_line() -> None:
     mask = _bars([280, 320], width=16)
     est = create("kmeans", {"min_lane_gap_frac": 0.15}).detect(mask).estimate  # gap 60 px > 40 px apart
     assert est.status == LaneStatus.ONE_LINE
-    assert create("kmeans", {"min_lane_gap_frac": 0.05}).detect(mask).estimate.status == LaneStatus.TWO_LINES
+    # (40 px apart is also far narrower than the lane: width_min_ratio 0 lets the gap alone decide)
+    assert create("kmeans", {"min_lane_gap_frac": 0.05, "width_min_ratio": 0.0}).detect(mask).estimate.status \
+        == LaneStatus.TWO_LINES
+    assert create("kmeans", {"min_lane_gap_frac": 0.05}).detect(mask).estimate.status == LaneStatus.ONE_LINE
+
+
+def test_kmeans_two_centroids_far_narrower_than_the_lane_are_not_the_lane() -> None:
+    """A piece of the next lane's line (or a shadow edge) beside the right line passes the minimum gap, but two
+    lines 100 px apart on a row where the lane is ~520 px wide are not the lane: one line, the width kept."""
+    det = create("kmeans")
+    det.detect(_bars([60, 340]))  # the lane: 280 px at 400 px width (lane_width_frac 0.81: 324 px expected)
+    est = det.detect(_bars([300, 390])).estimate  # 90 px apart: >= min gap 60 px, < 0.6 * 324 px
+    assert est.status == LaneStatus.ONE_LINE
+    paper = create("kmeans", {"width_min_ratio": 0.0})
+    paper.detect(_bars([60, 340]))
+    assert paper.detect(_bars([300, 390])).estimate.status == LaneStatus.TWO_LINES
 
 
 def test_kmeans_holds_the_previous_centre_for_max_held_frames() -> None:

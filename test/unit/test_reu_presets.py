@@ -40,7 +40,7 @@ ORIGINAL = {
         "preprocessor": GENERIC,
         "lane_detector": {"search_row_frac": 0.5, "band_half_frac": 0.0, "min_lane_gap_frac": 100.0 / W,
                           "min_run_px": 1, "max_run_frac": 1.0, "max_white_frac": 1.0, "alt_bands": 0,
-                          "min_abs_slope": 0.0},
+                          "min_abs_slope": 0.0, "width_min_ratio": 0.0, "width_max_ratio": 10.0},
     },
     "dbscan": {
         "preprocessor": GENERIC,

@@ -21,6 +21,8 @@ lane_detector:
   max_white_frac: 1.0  # no saturation filter
   alt_bands: 0  # the original searched its one row only
   min_abs_slope: 0.0  # the original kept white of any orientation
+  width_min_ratio: 0.0  # two centroids minimum_lane_gap apart were two lines, however far apart
+  width_max_ratio: 10.0  # no upper limit either
 vehicle_controller:
   speed: 1.0  # pin: speed 1.0 (0-5)
   sensitivity: 1.0  # pin: twist_multiplier 1.0 of the DBW law (the course preset uses 0.65)

@@ -59,8 +59,8 @@ class KMeansConfig(ConfigBase):
     horizon_row_frac: float = cfg_field(-1.12, -20.0, 0.99)
     min_abs_slope: float = cfg_field(0.5, 0.0, 100.0)
     slope_window_frac: float = cfg_field(0.06, 0.0, 0.5)
-    alt_width_min: float = cfg_field(0.6, 0.0, 10.0)
-    alt_width_max: float = cfg_field(1.7, 0.0, 10.0)
+    width_min_ratio: float = cfg_field(0.6, 0.0, 10.0)
+    width_max_ratio: float = cfg_field(1.7, 0.0, 10.0)
 
 
 def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
@@ -261,9 +261,17 @@ class KMeansDetector(LaneDetector):
         return est, dbg
 
     def _two_lines(self, centres: np.ndarray, w: int, scale: float) -> bool:
-        """Whether sorted centroids are two lines: at least the minimum lane gap (at a row of width ``scale``) apart."""
-        gap = self.config.min_lane_gap_frac * w * scale
-        return len(centres) == 2 and centres[1] - centres[0] >= gap and centres[1] - centres[0] > 0
+        """Whether sorted centroids are two lines of a lane, at a row where the lane is ``scale`` times as wide as at
+        the search row: at least the minimum lane gap apart, and ``width_min_ratio`` .. ``width_max_ratio`` times
+        the expected lane width (``lane_width_frac``) apart (a shadow edge or a piece of the next lane beside a
+        line is not a lane)."""
+        cfg = self.config
+        if len(centres) != 2:
+            return False
+        d = centres[1] - centres[0]
+        expected = cfg.lane_width_frac * w * scale
+        return bool(d >= cfg.min_lane_gap_frac * w * scale and d > 0
+                    and cfg.width_min_ratio * expected <= d <= cfg.width_max_ratio * expected)
 
     def _two_line_estimate(self, image: np.ndarray, row: int, r0: int, r1: int) -> LaneEstimate:
         assert self._left is not None and self._right is not None
@@ -289,7 +297,7 @@ class KMeansDetector(LaneDetector):
 
         Bands ``alt_band_step_frac`` of the height apart above and below the search row, nearest first (above
         before below). The first band whose centroids are two lines (the minimum gap scaled to its row) at a
-        plausible lane width (``alt_width_min`` .. ``alt_width_max`` times ``lane_width_frac`` scaled to the row:
+        plausible lane width (``width_min_ratio`` .. ``width_max_ratio`` times ``lane_width_frac`` scaled to the row:
         a shadow edge or a piece of the next lane beside a line is not a lane) gives a
         ``TWO_LINES`` estimate at its row, and the lane width and lines at the search row projected from it
         (the lines' vanishing point assumed at the image's centre column) become the state, marked assumed:
@@ -315,9 +323,7 @@ class KMeansDetector(LaneDetector):
                     continue
                 scale = self.width_scale(y, h)
                 centres = self._centroids(xs, ys, y, warm=False)
-                expected = cfg.lane_width_frac * w * scale
-                if self._two_lines(centres, w, scale) and \
-                        cfg.alt_width_min * expected <= centres[1] - centres[0] <= cfg.alt_width_max * expected:
+                if self._two_lines(centres, w, scale):
                     self._held = 0
                     left, right = float(centres[0]), float(centres[1])
                     vx = (w - 1) / 2.0
