@@ -63,6 +63,23 @@ def test_dbscan_drives_every_family_at_1_5_mps(course, lane) -> None:
     assert d["max_abs_cte_m"] < half - 0.775  # the wheels stayed in the lane (track 1.55 m)
 
 
+@pytest.mark.parametrize("course,lane", [("wide", "outer"), ("wide", "inner"), ("s_bends", "inner")])
+def test_kmeans_starts_on_the_lanes_where_its_search_row_sees_no_lane(course, lane) -> None:
+    """On a 4 m lane both lines lie outside the view at K-Means' search row, and the s_bends inner lane starts in a
+    bend that takes them out of it: with the search row alone K-Means found no lines from standstill and the
+    controller stopped after 0.3 m; its alternate bands find the lane higher up (README "Any course")."""
+    c = make_course(course)
+    setup = TrialSetup(algorithm="kmeans", lane=lane, laps=1, speed=1.5, course=course, attempts=1,
+                       latency_ms=50.0, distance_m=15.0, record_signals=False)
+    d = run_trial(setup, preset=load_preset("kmeans"), course=c).to_dict()
+    assert d["completed"] and d["end_reason"] == "completed", d["attempt_log"]
+    assert d["departures"] == 0
+    paper = load_preset("kmeans")
+    paper["lane_detector"] = dict(paper.get("lane_detector") or {}, alt_bands=0)
+    if course == "wide":  # the failure the test guards against (s_bends inner depends on where it starts)
+        assert not run_trial(setup, preset=paper, course=c).completed
+
+
 def test_an_open_route_is_driven_to_its_end() -> None:
     x = np.linspace(0.0, 30.0, 16)
     spec = road.waypoint_spec(np.column_stack([x, 2.0 * np.sin(x / 10.0)]), "short_road", lanes=2, runout_m=20.0)
