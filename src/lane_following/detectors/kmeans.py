@@ -178,10 +178,8 @@ class KMeansDetector(LaneDetector):
         n, labels = cv2.connectedComponents(window, connectivity=8)
         if n <= 1:
             return band
-        lab = labels.ravel()
-        yy, xx = np.indices(window.shape)
-        on = lab > 0
-        lab, xf, yf = lab[on], xx.ravel()[on].astype(np.float64), yy.ravel()[on].astype(np.float64)
+        yi, xi = np.nonzero(window)  # row-major, as the sums below want
+        lab, xf, yf = labels[yi, xi], xi.astype(np.float64), yi.astype(np.float64)
         cnt = np.bincount(lab, minlength=n).astype(np.float64)
         cnt[0] = 1.0
         sx, sy = np.bincount(lab, xf, n), np.bincount(lab, yf, n)
@@ -322,8 +320,10 @@ class KMeansDetector(LaneDetector):
                 if len(xs) == 0:
                     continue
                 scale = self.width_scale(y, h)
-                centres = self._centroids(xs, ys, y, warm=False)
-                if self._two_lines(centres, w, scale):
+                # Centroids lie within the points' span: a span below the gap cannot be two lines (no fit needed).
+                wide = xs.max() - xs.min() >= cfg.min_lane_gap_frac * w * scale
+                centres = self._centroids(xs, ys, y, warm=False) if wide else np.zeros(0)
+                if wide and self._two_lines(centres, w, scale):
                     self._held = 0
                     left, right = float(centres[0]), float(centres[1])
                     vx = (w - 1) / 2.0
