@@ -95,8 +95,9 @@ def _dashed_lane(phase: int) -> np.ndarray:
 
 
 def test_kmeans_row_fit_keeps_the_centre_at_the_search_row_in_a_tall_band() -> None:
+    # lane_width_frac: this drawing's lane (~260 px of 640 at the search row; two centroids must be 0.6-1.7 times it)
     base = create("kmeans").config.replace(band_half_frac=0.3, column_min_frac=0.0, search_row_frac=0.5,
-                                           min_run_px=2)
+                                           min_run_px=2, lane_width_frac=0.4)
     errors = {False: [], True: []}
     for row_fit in (False, True):
         for phase in range(0, 120, 10):
