@@ -87,7 +87,10 @@ class TestLaneDetectors(unittest.TestCase):
     def test_3_reconfigure_moves_the_search_row(self):
         client = Client("/kmeans/lane_detector", timeout=30)
         before = client.get_configuration(timeout=10)
-        self.addCleanup(client.update_configuration, {"search_row_frac": before["search_row_frac"]})
+        self.addCleanup(client.update_configuration, {"search_row_frac": before["search_row_frac"],
+                                                      "alt_bands": before["alt_bands"]})
+        # The search row alone: with alternate bands a frame without two lines at the row reports another row.
+        client.update_configuration({"alt_bands": 0})
         for frac in (0.3, 0.8):
             client.update_configuration({"search_row_frac": frac})
             t = rospy.Time.now()  # frames captured from now on are detected with the new value
