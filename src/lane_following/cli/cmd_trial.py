@@ -72,6 +72,30 @@ def register(sub: Any) -> None:
                         "(the workers need this package installed; pip install 'dask[distributed]')")
     s.set_defaults(func=run_study_cmd)
 
+    st = sub.add_parser("starts", help="standing starts: one lap from rest at N random places of a lane",
+                        description="N lock-step trials, each from rest at a random place of the lane (a share of them "
+                                    "inside its tightest corner: the inner lane's 4 m corner on Lot H), one attempt, "
+                                    "one lap's distance each; prints a row per start and how many completed.")
+    st.add_argument("--algorithm", "-a", required=True, choices=ALGORITHMS)
+    st.add_argument("--lane", default="inner", help="a closed lane of the course (default inner)")
+    st.add_argument("-n", "--starts", type=int_range(1, 1000), default=20, help="how many starts (default 20)")
+    st.add_argument("--corner-share", type=finite_float(0.0, 1.0), default=0.25,
+                    help="share of the starts inside the lane's tightest corner (default 0.25)")
+    st.add_argument("--speed", type=SPEED, default=None,
+                    help="m/s (default: outer 2.0, inner 1.5, the lanes of other courses 1.5)")
+    st.add_argument("--course", default="lot_h_replica")
+    st.add_argument("--condition", default="", help="comma-separated condition names")
+    st.add_argument("--seed", type=seed_int, default=0, help="the draw of the places and the simulator seed")
+    st.add_argument("--preset", default=None, help="preset setting or YAML file (default: course)")
+    st.add_argument("--latency-ms", type=LATENCY_MS, default=None,
+                    help="fixed per-frame latency (deterministic); default: each frame's measured time")
+    st.add_argument("--tracker", dest="tracker", action="store_true", default=None, help="track the lane")
+    st.add_argument("--no-tracker", dest="tracker", action="store_false", help="each frame on its own")
+    st.add_argument("--steering-law", default=None, choices=STEERING_LAWS, help="vehicle_controller steering_law")
+    st.add_argument("--processes", type=int_range(1, 64), default=1, help="worker processes (default 1)")
+    st.add_argument("--json", action="store_true", help="print the rows as JSON")
+    st.set_defaults(func=run_starts_cmd)
+
     d = sub.add_parser("demo", help="the quick-start: a default trial (DBSCAN, both lanes, embedded course)",
                        description="Headless closed-loop demo: DBSCAN drives 5 laps of each lane of the embedded Lot H "
                                    "replica; prints the summary table and writes a report to --out.")
@@ -121,6 +145,9 @@ def _trial_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steering-law", default=None, choices=STEERING_LAWS,
                    help="vehicle_controller steering_law (default: as the preset says: paper in the course and "
                         "highway presets, pure_pursuit in the beyond presets; lock-step only)")
+    p.add_argument("--start-s", type=finite_float(0.0, 100000.0), default=None, metavar="M",
+                   help="the first attempt starts from rest M metres past the lane's start line (default: the "
+                        "preset's simulator start_s, 0); retries start at random places")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
@@ -189,7 +216,8 @@ def _run_one(args: Any, lane: Optional[str], laps: int, quiet: bool = False) -> 
                        latency_ms=getattr(args, "latency_ms", None), distance_m=getattr(args, "distance", None),
                        reduce_speed_step=getattr(args, "reduce_speed", 0.0) or 0.0,
                        min_speed=getattr(args, "min_speed", 0.5),
-                       tracker=getattr(args, "tracker", None), steering_law=getattr(args, "steering_law", None))
+                       tracker=getattr(args, "tracker", None), steering_law=getattr(args, "steering_law", None),
+                       start_s=getattr(args, "start_s", None))
     bar = None if quiet else _Bar(100.0, "%s %s lane" % (args.algorithm, lane))
     try:
         return run_trial(setup, preset=_preset(args.algorithm, getattr(args, "preset", None)), course=course,
@@ -234,6 +262,30 @@ def run_trial_cmd(args: Any) -> int:
     else:
         print(_table([trial_summary_row(result)]) if hasattr(result, "to_dict") else json.dumps(d, indent=1))
     return 0 if d.get("completed") else 3
+
+
+def run_starts_cmd(args: Any) -> int:
+    from lane_following.evaluation.starts import run_standing_starts
+
+    setup = TrialSetup(algorithm=args.algorithm, lane=args.lane, speed=args.speed, course=args.course,
+                       conditions=_conditions(args.condition or ""), seed=args.seed, latency_ms=args.latency_ms,
+                       tracker=args.tracker, steering_law=args.steering_law)
+    t0 = time.time()
+    results = run_standing_starts(setup, _preset(args.algorithm, args.preset), n=args.starts, seed=args.seed,
+                                  corner_share=args.corner_share, processes=args.processes)
+    rows = [r.row() for r in results]
+    done = sum(1 for r in results if r.completed)
+    in_corner = [r for r in results if r.place.in_corner]
+    summary = {"algorithm": args.algorithm, "lane": args.lane, "starts": len(results), "completed": done,
+               "corner_starts": len(in_corner), "corner_completed": sum(1 for r in in_corner if r.completed),
+               "wall_s": round(time.time() - t0, 1)}
+    if args.json:
+        print(json.dumps({"summary": summary, "starts": rows}, indent=1))
+    else:
+        print(_table(rows))
+        print("standing starts: %d/%d completed a lap (%d/%d of those inside the tightest corner), %.0f s"
+              % (done, len(results), summary["corner_completed"], len(in_corner), summary["wall_s"]))
+    return 0 if done == len(results) else 3
 
 
 def run_study_cmd(args: Any) -> int:

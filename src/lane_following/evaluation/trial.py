@@ -41,6 +41,10 @@ DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
 OTHER_LANE_SPEED = 1.5  # m/s on the lanes of other courses (forward, reverse, lane): the paper's slower speed
 OPEN_ROUTE_END_MARGIN_M = 0.5  # m: an open route is completed this close to its end
 PHYSICS_DT = 0.01  # s: simulation step (the controller's timer runs on it)
+# The columns of ``Attempt.signals["lane_model"]`` (one row per frame with a lane model): the simulator's truth
+# at the frame's capture and the lane model of that frame (status: LaneModelStatus value).
+MODEL_SIGNAL_COLUMNS = ("t", "s", "true_offset_m", "true_heading_rad", "true_curvature", "offset_m", "heading_rad",
+                        "curvature", "width_m", "status")
 
 @dataclass(frozen=True)
 class Attempt:
@@ -163,6 +167,9 @@ class TrialSetup:
     min_speed: float = 0.5  # m/s, the floor of the reduced speed
     tracker: Optional[bool] = None  # None = the preset's lane_detector.lane_model.tracker (cfg default false)
     steering_law: Optional[str] = None  # None = the preset's vehicle_controller.steering_law (default paper)
+    # m past the lane's start line where the FIRST attempt starts, from rest; None = the preset's
+    # simulator.start_s (cfg default 0); on a closed lane taken modulo its length.  Retries start at random.
+    start_s: Optional[float] = None
 
     def lane_speed(self) -> float:
         return float(DEFAULT_SPEED.get(self.lane, OTHER_LANE_SPEED) if self.speed is None else self.speed)
@@ -203,6 +210,14 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
                          % (getattr(course, "name", setup.course), setup.lane, ", ".join(sorted(course.lanes))))
     lane_len = course.lanes[setup.lane].length_m
     is_open = not course.lanes[setup.lane].closed
+    first_start = float(sim_cfg.start_s if setup.start_s is None else setup.start_s)
+    if not (math.isfinite(first_start) and first_start >= 0.0):
+        raise TrialError("start_s must be a finite distance >= 0 m, got %r" % (setup.start_s,))
+    if is_open and first_start >= lane_len - OPEN_ROUTE_END_MARGIN_M:
+        raise TrialError("start_s %.2f m is beyond the end of the open route %r (%.2f m)"
+                         % (first_start, setup.lane, lane_len))
+    if not is_open:
+        first_start = float(math.fmod(first_start, lane_len))
     pre_cfg = PreprocessConfig.from_mapping(preset.get("preprocessor", {}), strict=True)
     ctrl_values = dict(preset.get("vehicle_controller", {}))
     if setup.steering_law is not None:
@@ -227,7 +242,7 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
             attempt_speed = max(min(setup.min_speed, speed), attempt_speed - setup.reduce_speed_step)
         # Each attempt starts somewhere else on the lane with its own noise: a retry on the real course
         # also started wherever the car was (on an open route, in its first half).
-        start_s = 0.0 if k == 0 else float(rng.uniform(0.0, 0.5 * lane_len if is_open else lane_len))
+        start_s = first_start if k == 0 else float(rng.uniform(0.0, 0.5 * lane_len if is_open else lane_len))
         seed = setup.seed + 1000 * k
         sim = Simulator(course, lane=setup.lane, conditions=setup.conditions, seed=seed,
                         config=replace(sim_cfg, seed=seed))
@@ -300,6 +315,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     imu_t: List[float] = []
     imu_wz: List[float] = []
     gps: List[Tuple[float, float, float]] = []
+    # per lane-model frame: MODEL_SIGNAL_COLUMNS
+    rec_model: List[Tuple[float, ...]] = []
     abs_cte_sum, n_cte, top_speed = 0.0, 0, 0.0
     end_reason: Optional[str] = None
     next_timer = 0.0
@@ -331,6 +348,11 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
                 x0, y0, _, _ = roi_bounds(frame.shape[0], frame.shape[1], pre_cfg)
                 model, est = lane_model.process(est, geometry, (float(x0), float(y0)), ds, dyaw)
                 model_counts[model.status.name] = model_counts.get(model.status.name, 0) + 1
+                if setup.record_signals:
+                    tr = sim.truth
+                    rec_model.append((t, tr.s, tr.cte, tr.heading_error, tr.curvature, model.lateral_offset_m,
+                                      model.heading_error_rad, model.curvature, model.lane_width_m,
+                                      float(int(model.status))))
             ms = (time.perf_counter() - t0) * 1000.0
             frame_ms.append(ms)
             status_counts[est.status.name] = status_counts.get(est.status.name, 0) + 1
@@ -373,7 +395,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     if setup.record_signals:
         signals = {"t": np.asarray(rec_t), "speed": np.asarray(rec_v), "cte": np.asarray(rec_cte),
                    "yaw_rate_true": np.asarray(rec_wz_true), "imu_t": np.asarray(imu_t),
-                   "imu_wz": np.asarray(imu_wz), "gps": np.asarray(gps).reshape(-1, 3)}
+                   "imu_wz": np.asarray(imu_wz), "gps": np.asarray(gps).reshape(-1, 3),
+                   "lane_model": np.asarray(rec_model, float).reshape(-1, len(MODEL_SIGNAL_COLUMNS))}
     wheels = ", ".join("%s %+.2f" % (n, o) for n, o in zip(("RL", "RR", "FL", "FR"), truth.wheel_offsets))
     end_detail = "t %.1f s, s %.1f m, cte %+.2f m, heading error %+.1f deg, wheel offsets (m, + left) %s" % (
         truth.t, truth.s, truth.cte, math.degrees(truth.heading_error), wheels)
