@@ -125,3 +125,34 @@ def test_paper_law_is_the_default_and_ignores_the_model() -> None:
 def test_bad_steering_law_config() -> None:
     with pytest.raises(ConfigError):
         VehicleControllerConfig(steering_law="stanley")
+
+
+def test_lookahead_shrinks_in_tight_curves_when_asked() -> None:
+    # 1.5 m/s: 2.25 m by time, 3.5 m by the floor; c / |kappa| with c 0.625
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, 0.25, 0.625, 2.5) == pytest.approx(2.5)
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, -0.2, 0.625, 2.5) == pytest.approx(3.125)
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, 0.1, 0.625, 2.5) == pytest.approx(3.5)  # gentle: unchanged
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, 0.25, 0.0, 2.5) == pytest.approx(3.5)  # gain 0: off
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, 1.0, 0.625, 1.0) == pytest.approx(1.0)  # the curve floor
+    assert lookahead_distance(1.5, 1.5, 3.5, 8.0, 0.25, 0.625, 5.0) == pytest.approx(3.5)  # never longer
+    with pytest.raises(ControlInputError):
+        lookahead_distance(1.5, 1.5, 3.5, 8.0, 0.25, -0.1, 2.5)
+    with pytest.raises(ControlInputError):
+        lookahead_distance(1.5, 1.5, 3.5, 8.0, float("nan"), 0.6, 2.5)
+
+
+@pytest.mark.parametrize("radius", [4.0, -4.0, 5.0])
+def test_curvature_shortened_pure_pursuit_still_commands_1_over_r_and_corrects_harder(radius) -> None:
+    from lane_following.control.geometric import geometric_road_wheel_angle
+
+    args = dict(law="pure_pursuit", speed=1.5, wheelbase=WB, lookahead_time_s=1.5, lookahead_min_m=3.5,
+                lookahead_max_m=8.0, k_offset=0.3, k_heading=1.2)
+    on = geometric_road_wheel_angle(_circle(radius), lookahead_curvature_gain=0.625, lookahead_curve_min_m=2.5,
+                                    **args)
+    assert math.tan(on) / WB == pytest.approx(1.0 / radius, rel=0.02)
+    # 0.3 m left of the centre: the shorter look-ahead turns right harder than the 3.5 m one
+    off_long = geometric_road_wheel_angle(_circle(radius, d=0.3), **args)
+    off_short = geometric_road_wheel_angle(_circle(radius, d=0.3), lookahead_curvature_gain=0.625,
+                                           lookahead_curve_min_m=2.5, **args)
+    base = math.atan(WB / radius)
+    assert off_short - base < off_long - base < 0.0

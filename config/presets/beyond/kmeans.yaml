@@ -6,6 +6,15 @@
 lane_detector:
   lane_model:
     tracker: true
+    # the painted lane is 3.0 m wide: a tight width prior keeps a one-line or chord-biased frame from moving the
+    # lane centre (without it, at the 2.5 m look-ahead below, the tracked offset drifted 0.3 m off the truth
+    # through the inner lane's first corner, 8.5 m radius, and the car left the centre by 0.42 m)
+    lane_width_sigma_m: 0.1
+    q_width: 0.00001
 vehicle_controller:
-  # the car steers the arc through the centre-line point 1.5 s ahead (3.5-8 m; cfg defaults)
+  # the car steers the arc through the centre-line point 1.0 s ahead, 2.5-8 m: at the paper's speeds 2.5 m, the
+  # near edge of the camera's view (the cfg default 3.5 m cuts the inner lane's 4 m corner by 0.30 m even on the
+  # true lane; 2.5 m by 0.15 m: README, "Metric lane model, tracker and geometric steering")
   steering_law: pure_pursuit
+  lookahead_time_s: 1.0
+  lookahead_min_m: 2.5

@@ -263,6 +263,8 @@ class VehicleControllerConfig(ConfigBase):
     lookahead_max_m: float = cfg_field(8.0, 0.5, 50.0)  # m
     curvature_k_offset: float = cfg_field(0.3, 0.0, 5.0)  # 1/m^2
     curvature_k_heading: float = cfg_field(1.2, 0.0, 10.0)  # 1/m
+    lookahead_curvature_gain: float = cfg_field(0.0, 0.0, 5.0)  # unitless, 0 = off
+    lookahead_curve_min_m: float = cfg_field(2.5, 0.5, 50.0)  # m
 
     def check(self) -> None:
         self._check_steering_law()
@@ -818,7 +820,8 @@ class VehicleControllerCore:
             return geometric_road_wheel_angle(model, cfg.steering_law, min(cfg.speed, cfg.speed_limit),
                                               cfg.wheelbase, cfg.lookahead_time_s, cfg.lookahead_min_m,
                                               cfg.lookahead_max_m, cfg.curvature_k_offset,
-                                              cfg.curvature_k_heading)
+                                              cfg.curvature_k_heading, cfg.lookahead_curvature_gain,
+                                              cfg.lookahead_curve_min_m)
         except ControlInputError:
             return None
 
