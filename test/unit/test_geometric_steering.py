@@ -124,7 +124,7 @@ def test_paper_law_is_the_default_and_ignores_the_model() -> None:
 
 def test_bad_steering_law_config() -> None:
     with pytest.raises(ConfigError):
-        VehicleControllerConfig(steering_law="stanley")
+        VehicleControllerConfig(steering_law="lqr")
 
 
 def test_lookahead_shrinks_in_tight_curves_when_asked() -> None:
@@ -156,3 +156,49 @@ def test_curvature_shortened_pure_pursuit_still_commands_1_over_r_and_corrects_h
                                            lookahead_curve_min_m=2.5, **args)
     base = math.atan(WB / radius)
     assert off_short - base < off_long - base < 0.0
+
+
+@pytest.mark.parametrize("radius", [4.0, -4.0, 10.0, -25.0])
+def test_stanley_holds_the_front_axle_on_a_circle(radius) -> None:
+    """Front axle on the circle, rear axle on the concentric circle inside it (heading along its own tangent):
+    the steady-state angle of a kinematic bicycle on that circle, asin(wheelbase / R)."""
+    from lane_following.control.geometric import front_axle_errors, geometric_road_wheel_angle
+
+    R = abs(radius)
+    inside = R - math.sqrt(R * R - WB * WB)  # the rear axle's offset towards the centre
+    model = _circle(radius, d=math.copysign(inside, radius))
+    e_f, psi_f = front_axle_errors(model, WB)
+    assert e_f == pytest.approx(0.0, abs=1e-9)
+    delta = geometric_road_wheel_angle(model, "stanley", 1.5, WB, 1.5, 3.5, 8.0, 0.3, 1.2)
+    assert delta == pytest.approx(math.copysign(math.asin(WB / R), radius), abs=1e-6)
+
+
+def test_stanley_on_a_straight_lane_is_heading_plus_atan_of_the_front_error() -> None:
+    from lane_following.control.geometric import stanley_road_wheel_angle
+
+    m = LaneModel(LaneModelStatus.TRACKED, 0.0, 0.1, 0.0, 3.0, confidence=1.0)
+    e_f = WB * math.sin(0.1)
+    assert stanley_road_wheel_angle(m, 1.5, WB, 2.5, 1.0) == pytest.approx(-0.1 - math.atan(2.5 * e_f / 2.5))
+    left = LaneModel(LaneModelStatus.TRACKED, 0.5, 0.0, 0.0, 3.0, confidence=1.0)
+    assert stanley_road_wheel_angle(left, 1.5, WB, 2.5, 1.0) == pytest.approx(-math.atan(2.5 * 0.5 / 2.5))
+    # standing still the softening keeps it finite; a gain of 0 leaves the heading term only
+    assert stanley_road_wheel_angle(left, 0.0, WB, 2.5, 1.0) == pytest.approx(-math.atan(1.25))
+    assert stanley_road_wheel_angle(m, 1.5, WB, 0.0, 1.0) == pytest.approx(-0.1)
+    with pytest.raises(ControlInputError):
+        stanley_road_wheel_angle(m, 1.5, WB, 2.5, 0.0)
+    with pytest.raises(ControlInputError):
+        stanley_road_wheel_angle(LaneModel(LaneModelStatus.LOST), 1.5, WB, 2.5, 1.0)
+
+
+@pytest.mark.parametrize("mode", ["dbw", "twist"])
+def test_controller_stanley_steers_back_and_respects_the_road_wheel_limit(mode) -> None:
+    core = _core(mode=mode, steering_law="stanley")
+    cmd = _settle(core, LaneModel(LaneModelStatus.TRACKED, 0.4, 0.0, 0.0, 3.0, confidence=1.0))
+    if mode == "dbw":
+        assert cmd.steering_wheel_angle_rad < 0.0  # left of the centre: steer right
+    else:
+        assert cmd.yaw_rate_radps < 0.0
+    far = _settle(_core(mode="dbw", steering_law="stanley"),
+                  LaneModel(LaneModelStatus.TRACKED, 1.4, 0.6, 0.0, 3.0, confidence=1.0))
+    cfg = VehicleControllerConfig()
+    assert abs(far.steering_wheel_angle_rad) <= cfg.max_road_wheel_angle_rad * cfg.steering_ratio + 1e-9

@@ -265,6 +265,8 @@ class VehicleControllerConfig(ConfigBase):
     curvature_k_heading: float = cfg_field(1.2, 0.0, 10.0)  # 1/m
     lookahead_curvature_gain: float = cfg_field(0.0, 0.0, 5.0)  # unitless, 0 = off
     lookahead_curve_min_m: float = cfg_field(2.5, 0.5, 50.0)  # m
+    stanley_gain: float = cfg_field(2.5, 0.0, 20.0)  # unitless (1/s per m/s)
+    stanley_softening: float = cfg_field(1.0, 0.01, 10.0)  # m/s
 
     def check(self) -> None:
         self._check_steering_law()
@@ -821,7 +823,7 @@ class VehicleControllerCore:
                                               cfg.wheelbase, cfg.lookahead_time_s, cfg.lookahead_min_m,
                                               cfg.lookahead_max_m, cfg.curvature_k_offset,
                                               cfg.curvature_k_heading, cfg.lookahead_curvature_gain,
-                                              cfg.lookahead_curve_min_m)
+                                              cfg.lookahead_curve_min_m, cfg.stanley_gain, cfg.stanley_softening)
         except ControlInputError:
             return None
 
