@@ -15,6 +15,7 @@ from lane_following.evaluation.study import StudyPlan, markdown_report, plan_job
 from lane_following.evaluation import attempt as attempt_mod
 from lane_following.evaluation import trial as trial_mod
 from lane_following.evaluation.trial import TrialError, TrialSetup, run_trial
+from lane_following.evaluation.trial import trial_summary_row as trial_module_summary
 from lane_following.params import ConfigBase
 from lane_following.presets import load_preset
 
@@ -50,6 +51,9 @@ def test_trial_comfort_metrics_come_from_the_simulated_imu_and_gps(kmeans_lap) -
     assert c["direction"] == "ccw"  # the outer lane is driven counter-clockwise
     assert abs(c["laps"] - 1.0) < 0.15  # integrated yaw ~ 2 pi
     assert abs(c["speed_mean"] - 2.0) < 0.2
+    # the printed summary carries the comfort figure the beyond-the-paper targets compare (issue 12)
+    row = trial_module_summary(kmeans_lap)
+    assert row["yaw_rate_deriv_rms"] == c["yaw_rate_deriv_rms"] and row["yaw_rate_deriv_rms"] > 0.0
 
 
 def test_blind_detector_fails_every_attempt() -> None:

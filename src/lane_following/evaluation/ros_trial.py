@@ -322,6 +322,8 @@ def plan_from_args(args: Any) -> RosTrialPlan:
         raise TrialError("speed must be in (0, 11] m/s (the controller's cfg range), got %r" % speed)
     if getattr(args, "reduce_speed", 0.0):
         raise TrialError("--reduce-speed is a lock-step option (the ROS-mode runner keeps one speed per trial)")
+    if getattr(args, "start_s", None) is not None:
+        raise TrialError("--start-s is a lock-step option (in ROS mode: roslaunch simulation.launch start_s:=M)")
     if getattr(args, "latency_ms", None) is not None:
         raise TrialError("--latency-ms fixes the lock-step trial's delay; in ROS mode the nodes' real timing applies")
     course = str(getattr(args, "course", "lot_h_replica"))

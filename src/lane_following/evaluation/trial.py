@@ -442,6 +442,7 @@ def trial_summary_row(result: TrialResult) -> Dict[str, Any]:
             "completed": d["completed"], "laps": d["laps_completed"], "mean_lap_s": d["mean_lap_time_s"],
             "mean_cte_m": d["mean_abs_cte_m"], "max_cte_m": d["max_abs_cte_m"], "frame_ms_p50": d["frame_ms_p50"],
             "frame_ms_p99": d["frame_ms_p99"], "yaw_rate_std": c.get("yaw_rate_std"),
+            "yaw_rate_deriv_rms": c.get("yaw_rate_deriv_rms"),
             "speed_std": c.get("speed_std")}
 
 
