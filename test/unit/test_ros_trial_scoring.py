@@ -334,7 +334,8 @@ def test_plan_defaults_and_bag_names(tmp_path: Path) -> None:
     assert plan.bag_path(2) == str(tmp_path / "trial_3.bag")
 
 
-@pytest.mark.parametrize("kw", [dict(latency_ms=5.0), dict(start_s=10.0), dict(laps=0), dict(attempts=0), dict(lane="middle"),
+@pytest.mark.parametrize("kw", [dict(latency_ms=5.0), dict(start_s=10.0), dict(laps=0), dict(attempts=0),
+                                dict(lane="middle"),
                                 dict(speed=0.0), dict(speed=float("nan")), dict(speed=20.0), dict(bag="x.mcap"),
                                 dict(preset="/nonexistent/preset.yaml")])
 def test_plan_rejects(kw: Any) -> None:
