@@ -190,4 +190,4 @@ def test_trial_lane_model_options_are_lock_step_only(capsys) -> None:
     assert "--preset beyond" in capsys.readouterr().err
     assert main(["trial", "-a", "dbscan", "--ros", "--steering-law", "pure_pursuit"]) == 2
     with pytest.raises(SystemExit):
-        main(["trial", "-a", "dbscan", "--steering-law", "stanley"])
+        main(["trial", "-a", "dbscan", "--steering-law", "lqr"])

@@ -11,9 +11,12 @@ lane_detector:
     # through the inner lane's first corner, 8.5 m radius, and the car left the centre by 0.42 m)
     lane_width_sigma_m: 0.1
     q_width: 0.00001
-  # right completes the outer lane; the inner lane's right line leaves the view in its right corners (left
-  # completes the inner lane but loses the outer lane's 7 m corner): no single side drives both lanes.
-  follow_side: right  # pin: equals the cfg default; pinned so a change of the default does not change this preset
+  # One setting for both lanes (issue 12): the largest contour of the whole ROI, not only of the followed
+  # line's half. With the tracker the line's side comes from the tracked lane (not from follow_side), so a
+  # line on either side can carry the lane where the other leaves the view.
+  # (follow_side right with the half search failed the inner lane at s 19 m, left failed the outer lane.)
+  follow_side: right  # pin (cfg default): sets lane/center's cx; pure pursuit steers on the lane model
+  search_half_only: false
 vehicle_controller:
   # the car steers the arc through the centre-line point 1.0 s ahead, 2.5-8 m: at the paper's speeds 2.5 m, the
   # near edge of the camera's view (the cfg default 3.5 m cuts the inner lane's 4 m corner by 0.30 m even on the
