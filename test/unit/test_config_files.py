@@ -379,12 +379,15 @@ def test_launch_node_params_are_cfg_names_in_range(launch: str, node_type: str, 
 def test_beyond_presets_turn_on_the_tracker_and_pure_pursuit() -> None:
     for algorithm in ALGORITHMS:
         preset = load_preset(algorithm, "beyond")
-        assert preset["lane_detector"][LANE_MODEL_KEY] == {"tracker": True, "lane_width_sigma_m": 0.1,
-                                                           "q_width": 0.00001}
         ctrl = preset["vehicle_controller"]
+        assert preset["lane_detector"][LANE_MODEL_KEY]["tracker"] is True
         assert ctrl["steering_law"] == "pure_pursuit"
-        # the look-ahead at the paper's speeds (1.5, 2.0 m/s) is the near edge of the view, 2.5 m
-        assert (ctrl["lookahead_time_s"], ctrl["lookahead_min_m"]) == (1.0, 2.5)
+        # from the near edge of the view, 2.5 m (the cfg default 3.5 m cuts the inner lane's 4 m corner)
+        assert ctrl["lookahead_min_m"] == 2.5
+        if algorithm != "birdseye_track":  # the five paper detectors (issue 12's corner fix): 2.5 m up to 2.5 m/s
+            assert preset["lane_detector"][LANE_MODEL_KEY] == {"tracker": True, "lane_width_sigma_m": 0.1,
+                                                               "q_width": 0.00001}
+            assert ctrl["lookahead_time_s"] == 1.0
 
 
 def test_lane_model_mapping_is_checked_strictly(tmp_path: Path) -> None:
