@@ -88,7 +88,7 @@ class SimulatorConfig(ConfigBase):
     # sync (only the node uses these: the lock-step trial is synchronous by construction)
     sync_to_controller: bool = cfg_field(False)
     sync_latency: float = cfg_field(0.03, 0.0, 1.0)
-    sync_timeout: float = cfg_field(2.0, 0.05, 60.0)
+    sync_timeout: float = cfg_field(10.0, 0.05, 120.0)
     sync_topic: str = cfg_field("vehicle_controller/command_stamp")
 
     def check(self) -> None:
