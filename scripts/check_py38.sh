@@ -23,9 +23,14 @@ if [ ! -x "$VENV/bin/python" ] || [ "$(cat "$STAMP" 2>/dev/null)" != "$WANT" ]; 
   echo "[py38] creating $VENV with $PY38 ($("$PY38" --version 2>&1))"
   "$PY38" -m venv "$VENV" && "$VENV/bin/pip" install -q -r requirements-noetic.txt || {
     echo "[py38] FAILED: pip install -r requirements-noetic.txt" >&2; exit 1; }
-  # The CPU torch wheel for 3.8 lives on PyTorch's own index; without it the DeepLSD tests skip.
-  "$VENV/bin/pip" install -q 'torch==2.4.1' --index-url https://download.pytorch.org/whl/cpu >/dev/null 2>&1 \
-    || echo "[py38] note: torch 2.4.1+cpu not installable here (no access to download.pytorch.org)"
+  # The CPU torch wheel for 3.8 lives on PyTorch's own index, which the test machines cannot reach: only with
+  # LF_PY38_TORCH_INDEX set (e.g. https://download.pytorch.org/whl/cpu) is it tried; without it DeepLSD's tests skip.
+  if [ -n "${LF_PY38_TORCH_INDEX:-}" ]; then
+    "$VENV/bin/pip" install -q 'torch==2.4.1' --index-url "$LF_PY38_TORCH_INDEX" >/dev/null 2>&1 \
+      || echo "[py38] note: torch 2.4.1 not installable from $LF_PY38_TORCH_INDEX"
+  else
+    echo "[py38] no torch (set LF_PY38_TORCH_INDEX to a CPU index to install it): the DeepLSD tests skip"
+  fi
   echo "$WANT" > "$STAMP"
 fi
 echo "[py38] $("$VENV/bin/python" --version 2>&1): ROS-free unit tests"
