@@ -1,6 +1,7 @@
 """Lists the ROS-free core modules (everything in lane_following outside lane_following.ros)."""
 from __future__ import annotations
 
+import importlib.util
 import pkgutil
 from typing import List
 
@@ -16,3 +17,15 @@ def core_module_names() -> List[str]:
         if not info.name.startswith(ROS_SIDE):
             names.append(info.name)
     return sorted(names)
+
+
+# The DeepLSD network's own modules need torch (optional: no CPU wheel for Python 3.8 on PyPI); none holds a cfg.
+TORCH_MODULES = ("lane_following.detectors.deeplsd_net", "lane_following.detectors.deeplsd_train")
+
+
+def importable_core_module_names() -> List[str]:
+    """:func:`core_module_names`, less :data:`TORCH_MODULES` where torch is not installed."""
+    names = core_module_names()
+    if importlib.util.find_spec("torch") is None:
+        names = [n for n in names if n not in TORCH_MODULES]
+    return names

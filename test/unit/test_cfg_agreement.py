@@ -8,28 +8,21 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import importlib.util
 import math
 from typing import Dict, List, Type
 
 import pytest
 
 from conftest import REPO
-from core_modules import core_module_names
+from core_modules import importable_core_module_names
 from lane_following.params import CFG_TYPES, ConfigBase, load_cfg_spec
 
 CFG_FILES = sorted((REPO / "cfg").glob("*.cfg"))
 
 
-# The DeepLSD network's own modules need torch (none holds a cfg class); without torch they are not imported.
-TORCH_MODULES = ("lane_following.detectors.deeplsd_net", "lane_following.detectors.deeplsd_train")
-
-
 def _config_classes() -> Dict[str, List[Type[ConfigBase]]]:
-    no_torch = importlib.util.find_spec("torch") is None
-    for name in core_module_names():
-        if not (no_torch and name in TORCH_MODULES):
-            importlib.import_module(name)
+    for name in importable_core_module_names():  # without torch, all but the DeepLSD network's own modules
+        importlib.import_module(name)
     out = {}  # type: Dict[str, List[Type[ConfigBase]]]
     stack = list(ConfigBase.__subclasses__())
     while stack:

@@ -9,7 +9,6 @@ only when the function does, so the source of every core module is also scanned
 from __future__ import annotations
 
 import ast
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +17,7 @@ from typing import List, Tuple
 import pytest
 
 from conftest import REPO
-from core_modules import core_module_names
+from core_modules import core_module_names, importable_core_module_names
 
 SRC = REPO / "src"
 # Top-level names of ROS 1 Python packages (the pure-Python ``rosbags`` reader is not one of them).
@@ -58,14 +57,8 @@ def test_there_are_core_modules() -> None:
     assert not any(n.startswith("lane_following.ros") for n in names)
 
 
-# The modules that are the DeepLSD network itself need torch (optional: see requirements-noetic.txt).
-TORCH_MODULES = ("lane_following.detectors.deeplsd_net", "lane_following.detectors.deeplsd_train")
-
-
 def test_core_modules_import_without_ros() -> None:
-    names = core_module_names()
-    if importlib.util.find_spec("torch") is None:  # e.g. the Python 3.8 venv: every other module must import
-        names = [n for n in names if n not in TORCH_MODULES]
+    names = importable_core_module_names()  # without torch (the Python 3.8 venv) every other module must import
     proc = subprocess.run([sys.executable, "-c", BLOCKER] + names, cwd=str(REPO / "src"),
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
