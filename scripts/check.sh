@@ -32,7 +32,9 @@ step "rostest (catkin_make run_tests)"
   catkin_make run_tests -j1 -DPYTHON_EXECUTABLE="$PY" > run_tests.log 2>&1
   rc=$?
   grep -E "^(\[ROSTEST\]|SUMMARY| \* RESULT|FAILURE|ERROR)|rostest.*(PASS|FAIL)" run_tests.log | tail -40
-  catkin_test_results build/test_results || rc=1
+  # --verbose prints the failing cases' messages and tracebacks (the summary alone does not say why)
+  catkin_test_results --verbose build/test_results | grep -v -E '^(Skipping|Ignoring) ' | tail -80 || true
+  catkin_test_results build/test_results > /dev/null || rc=1
   exit $rc
 ) || failed+=("rostest")
 

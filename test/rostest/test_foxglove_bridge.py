@@ -6,7 +6,8 @@ A plain WebSocket client (websocket-client) connects with the protocol's subprot
 receives binary messageData frames (opcode 1, subscription id, timestamp, payload): the image's payload holds a
 JPEG (its start-of-image marker and a decodable 640x480 picture), the lane estimate's is the LaneCenter as JSON.
 Then it sets /vehicle_controller/sensitivity by setParameters and reads the accepted value both from the
-reply (parameterValues) and from dynamic_reconfigure; a value below the cfg minimum comes back unchanged.
+reply (parameterValues) and from dynamic_reconfigure (waiting for its parameter_updates, which race the
+reply); a value below the cfg minimum comes back unchanged.
 """
 import json
 import struct
@@ -103,7 +104,17 @@ class FoxgloveBridgeTest(unittest.TestCase):
                                     and m.get("id") == "set-%s" % v, "the setParameters reply")
             values = {p["name"]: p["value"] for p in reply["parameters"]}
             self.assertAlmostEqual(values[name], expect)
-            self.assertAlmostEqual(client.get_configuration(timeout=30)["sensitivity"], expect)
+            # The bridge's set reaches this node's client on parameter_updates, a ROS topic that races the
+            # WebSocket reply: wait for it (the refused value must not appear in the meantime either).
+            seen = []
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                seen.append(client.get_configuration(timeout=30)["sensitivity"])
+                self.assertNotAlmostEqual(seen[-1], 0.01, msg="the refused value was applied")
+                if abs(seen[-1] - expect) < 1e-9:
+                    break
+                time.sleep(0.05)
+            self.assertAlmostEqual(seen[-1], expect, msg="dynamic_reconfigure saw %s" % seen[-5:])
 
 
 if __name__ == "__main__":
