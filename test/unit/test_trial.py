@@ -169,3 +169,34 @@ def test_a_lap_on_the_real_lot_h_photo(shared_data) -> None:
                        record_signals=False)
     d = run_trial(setup, preset=load_preset("kmeans"), course=course).to_dict()
     assert d["completed"] and d["laps_completed"] == 1 and d["departures"] == 0
+
+
+def test_study_runs_the_grid_with_several_presets_side_by_side(kmeans_lap) -> None:
+    import dataclasses
+
+    from lane_following.evaluation.study import variant_plan_rows
+
+    rows = variant_plan_rows(["kmeans", "dbscan"], ["course", "beyond"])
+    assert rows == [("kmeans [course]", "kmeans", "course"), ("kmeans [beyond]", "kmeans", "beyond"),
+                    ("dbscan [course]", "dbscan", "course"), ("dbscan [beyond]", "dbscan", "beyond")]
+    assert variant_plan_rows(["kmeans"], [None]) == [("kmeans", "kmeans", None)]  # one preset: rows as before
+    with pytest.raises(ValueError, match="named twice"):
+        variant_plan_rows(["kmeans"], ["beyond", "beyond"])
+    course, beyond = load_preset("kmeans", "course"), load_preset("kmeans", "beyond")
+    plan = StudyPlan(algorithms=("kmeans [course]", "kmeans [beyond]"), lanes=("outer",), laps=1, conditions=(),
+                     top_speeds={}, presets={"kmeans [course]": course, "kmeans [beyond]": beyond},
+                     row_algorithms={"kmeans [course]": "kmeans", "kmeans [beyond]": "kmeans"})
+    jobs = plan_jobs(plan)
+    # Each row's trials run the row's algorithm with the row's preset, and stay apart although their setups
+    # differ only by the row.
+    assert [(s.algorithm, s.row()) for _, s, _ in jobs] == [("kmeans", "kmeans [course]"),
+                                                            ("kmeans", "kmeans [beyond]")]
+    assert [p for _, _, p in jobs] == [course, beyond] and course != beyond
+    assert len({s for _, s, _ in jobs}) == 2
+    outcomes = [kmeans_lap, dataclasses.replace(kmeans_lap, attempts=3)]
+    summary = summarize([(k, s, r) for (k, s, _), r in zip(jobs, outcomes)], plan)
+    assert summary["table"]["kmeans [course]"]["outer"]["attempts"] == 1
+    assert summary["table"]["kmeans [beyond]"]["outer"]["attempts"] == 3
+    md = markdown_report(summary)
+    assert "| lane | kmeans [course] | kmeans [beyond] |" in md
+    assert "| outer | 1 / 1 | 3 / 1 |" in md  # the paper's K-Means attempts beside each row

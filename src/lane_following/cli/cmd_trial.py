@@ -44,9 +44,10 @@ def register(sub: Any) -> None:
     s.add_argument("--attempts", type=ATTEMPTS, default=5)
     _reduce_args(s)
     s.add_argument("--course", default="lot_h_replica")
-    s.add_argument("--preset", default=None,
+    s.add_argument("--preset", nargs="+", default=None, metavar="PRESET",
                    help="preset setting for every algorithm (course, the default; highway; reu = the original REU "
-                        "code's values; beyond = the lane tracker and pure pursuit)")
+                        "code's values; beyond = the lane tracker and pure pursuit), or a file; several run the "
+                        "whole grid with each, side by side (rows 'dbscan [course]', 'dbscan [beyond]')")
     s.add_argument("--seed", type=seed_int, default=0)
     s.add_argument("--top-speed-laps", type=positive_int, default=5)
     s.add_argument("--no-top-speed", action="store_true", help="skip the top-speed sweep")
@@ -289,10 +290,16 @@ def run_starts_cmd(args: Any) -> int:
 
 
 def run_study_cmd(args: Any) -> int:
-    from lane_following.evaluation.study import DEFAULT_CONDITIONS, StudyPlan, run_study, write_report
+    from lane_following.evaluation.study import (DEFAULT_CONDITIONS, StudyPlan, run_study, variant_plan_rows,
+                                                 write_report)
 
-    presets = {a: _preset(a, args.preset) for a in args.algorithms}
-    plan = StudyPlan(algorithms=tuple(args.algorithms), lanes=tuple(args.lanes), laps=args.laps,
+    try:
+        rows = variant_plan_rows(args.algorithms, args.preset or [None])
+    except ValueError as exc:
+        print("lanefollow study: %s" % exc, file=sys.stderr)
+        return 2
+    presets = {row: _preset(alg, name) for row, alg, name in rows}  # a missing preset fails here, before any trial
+    plan = StudyPlan(algorithms=tuple(r for r, _, _ in rows), row_algorithms={r: a for r, a, _ in rows}, lanes=tuple(args.lanes), laps=args.laps,
                      attempts=args.attempts, course=args.course, seed=args.seed,
                      top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
                      conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),

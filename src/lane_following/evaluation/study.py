@@ -53,6 +53,25 @@ class StudyPlan:
     reduce_speed_step: float = 0.0  # m/s: Table I re-runs a failed attempt this much slower (0 = same speed)
     min_speed: float = 0.5  # m/s: the floor of those re-runs
     seeds: int = 1  # the Table I trials (paper's speeds) run with seeds seed .. seed + seeds - 1
+    # Row label -> algorithm, where a row is not the algorithm itself (the grid run with several presets side by
+    # side: "dbscan [beyond]" -> "dbscan"; ``presets`` is then keyed by the row label too).
+    row_algorithms: Dict[str, str] = field(default_factory=dict)
+
+    def algorithm_of(self, row: str) -> str:
+        return self.row_algorithms.get(row, row)
+
+
+def variant_plan_rows(algorithms: Sequence[str],
+                      preset_names: Sequence[Optional[str]]) -> List[Tuple[str, str, Optional[str]]]:
+    """``(row label, algorithm, preset name)`` for the grid run with each preset side by side: one preset keeps
+    the algorithm's name as the row; several name each row ``"<algorithm> [<preset>]"``, grouped by algorithm."""
+    names = list(preset_names) or [None]  # None: the default preset setting
+    if len(set(names)) != len(names):
+        raise ValueError("a preset is named twice: %s" % " ".join(str(n) for n in names))
+    if len(names) == 1:
+        return [(a, a, names[0]) for a in algorithms]
+    return [("%s [%s]" % (a, os.path.basename(str(n)).rsplit(".", 1)[0] or n), a, n)
+            for a in algorithms for n in names]
 
 
 def _job(args: Tuple[str, TrialSetup, Dict[str, Any]]) -> Tuple[str, TrialSetup, TrialResult]:
@@ -74,10 +93,11 @@ def course_lanes(name: str, seed: int = 0) -> Tuple[Tuple[str, ...], str]:
 def plan_jobs(plan: StudyPlan) -> List[Tuple[str, TrialSetup, Dict[str, Any]]]:
     jobs = []  # type: List[Tuple[str, TrialSetup, Dict[str, Any]]]
     lanes_of = {c: course_lanes(c, plan.seed)[0] for c in plan.courses}
-    for alg in plan.algorithms:
-        preset = plan.presets.get(alg, {})
+    for row in plan.algorithms:
+        preset = plan.presets.get(row, {})
+        alg = plan.algorithm_of(row)
         base = TrialSetup(algorithm=alg, laps=plan.laps, attempts=plan.attempts, course=plan.course,
-                          seed=plan.seed, latency_ms=plan.latency_ms)
+                          seed=plan.seed, latency_ms=plan.latency_ms, label="" if row == alg else row)
         for lane in plan.lanes:
             jobs.append(("table", replace(base, lane=lane, reduce_speed_step=plan.reduce_speed_step,
                                           min_speed=plan.min_speed), preset))
@@ -193,7 +213,7 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
     courses = {}  # type: Dict[str, Dict[str, Dict[str, Any]]]
     per_seed = {}  # type: Dict[str, Dict[str, List[Dict[str, Any]]]]
     for kind, setup, res in results:
-        alg = setup.algorithm
+        alg = setup.row()
         if kind in ("table", "table_seed"):
             d = res.to_dict()
             per_seed.setdefault(alg, {}).setdefault(setup.lane, []).append(dict(d, seed=setup.seed))
@@ -235,7 +255,8 @@ def summarize(results: Sequence[Tuple[str, TrialSetup, TrialResult]], plan: Stud
                      "attempts": plan.attempts, "course": plan.course, "seed": plan.seed,
                      "top_speed_laps": plan.top_speed_laps, "condition_laps": plan.condition_laps,
                      "conditions": list(plan.conditions), "courses": list(plan.courses),
-                     "seeds": int(plan.seeds)}}
+                     "seeds": int(plan.seeds),
+                     "row_algorithms": {r: plan.algorithm_of(r) for r in plan.algorithms}}}
 
 
 def _mean_std(values: Sequence[Optional[float]]) -> Optional[Tuple[float, float]]:
@@ -295,7 +316,8 @@ def markdown_report(summary: Dict[str, Any], figures: Sequence[str] = ()) -> str
             if d is not None and d["completed"] and d.get("final_speed") is not None \
                     and abs(d["final_speed"] - d["speed"]) > 1e-9:
                 ours += " at %g m/s" % d["final_speed"]  # the reduced speed that succeeded
-            cells.append("%s / %s" % (ours, PAPER_TABLE_I.get(a, {}).get(lane, "-")))
+            paper = PAPER_TABLE_I.get(plan.get("row_algorithms", {}).get(a, a), {}).get(lane, "-")
+            cells.append("%s / %s" % (ours, paper))
         out.append("| %s | %s |" % (lane, " | ".join(cells)))
     if int(plan.get("seeds", 1)) > 1:
         out += ["", "## Table I over %d seeds (seed %d on): attempts distribution, mean +- std"
@@ -390,28 +412,28 @@ def write_figures(results: Sequence[Tuple[str, TrialSetup, TrialResult]], out_di
     import matplotlib.pyplot as plt
 
     paths = []  # type: List[str]
-    by_lane = {}  # type: Dict[str, List[TrialResult]]
-    for kind, _, res in results:
+    by_lane = {}  # type: Dict[str, List[Tuple[str, TrialResult]]]
+    for kind, setup, res in results:
         if kind == "table" and res.final.signals:
-            by_lane.setdefault(res.lane, []).append(res)
+            by_lane.setdefault(res.lane, []).append((setup.row(), res))
     for lane, runs in sorted(by_lane.items()):
-        runs.sort(key=lambda r: r.algorithm)
+        runs.sort(key=lambda lr: lr[0])
         fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
         fig2, ax2 = plt.subplots(1, 1, figsize=(9, 3.8))
-        for r in runs:
+        for row, r in runs:
             sig = r.final.signals
             t0, t1 = _one_lap(sig, r.final.lap_times_s)
             gps_speed = _gps_speed(sig["gps"])
             if gps_speed is not None:
                 tv, v = gps_speed
                 m = (tv >= t0) & (tv <= t1)
-                axes[0].plot(tv[m] - t0, v[m], label=r.algorithm, lw=1.2)
+                axes[0].plot(tv[m] - t0, v[m], label=row, lw=1.2)
                 if m.sum() > 2:
                     a = np.diff(v[m]) / np.maximum(np.diff(tv[m]), 1e-6)
-                    axes[1].plot(tv[m][:-1] - t0, a, lw=0.9, label=r.algorithm)
+                    axes[1].plot(tv[m][:-1] - t0, a, lw=0.9, label=row)
             ti, wz = sig["imu_t"], sig["imu_wz"]
             m = (ti >= t0) & (ti <= t1)
-            ax2.plot(ti[m] - t0, wz[m], lw=0.8, label=r.algorithm)
+            ax2.plot(ti[m] - t0, wz[m], lw=0.8, label=row)
         axes[0].axhline(DEFAULT_SPEED[lane], color="k", ls=":", lw=0.8)
         axes[0].set_ylabel("speed (m/s, GPS)")
         axes[1].set_ylabel("acceleration (m/s$^2$)")

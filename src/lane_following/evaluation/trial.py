@@ -170,6 +170,12 @@ class TrialSetup:
     # m past the lane's start line where the FIRST attempt starts, from rest; None = the preset's
     # simulator.start_s (cfg default 0); on a closed lane taken modulo its length.  Retries start at random.
     start_s: Optional[float] = None
+    # The row this trial belongs to in a study's tables ("" = the algorithm): a study that runs the grid with
+    # several presets side by side (``lanefollow study --preset course beyond``) names its rows "dbscan [beyond]".
+    label: str = ""
+
+    def row(self) -> str:
+        return self.label or self.algorithm
 
     def lane_speed(self) -> float:
         return float(DEFAULT_SPEED.get(self.lane, OTHER_LANE_SPEED) if self.speed is None else self.speed)
