@@ -299,7 +299,8 @@ def run_study_cmd(args: Any) -> int:
         print("lanefollow study: %s" % exc, file=sys.stderr)
         return 2
     presets = {row: _preset(alg, name) for row, alg, name in rows}  # a missing preset fails here, before any trial
-    plan = StudyPlan(algorithms=tuple(r for r, _, _ in rows), row_algorithms={r: a for r, a, _ in rows}, lanes=tuple(args.lanes), laps=args.laps,
+    plan = StudyPlan(algorithms=tuple(r for r, _, _ in rows), row_algorithms={r: a for r, a, _ in rows},
+                     lanes=tuple(args.lanes), laps=args.laps,
                      attempts=args.attempts, course=args.course, seed=args.seed,
                      top_speed_laps=args.top_speed_laps, presets=presets, latency_ms=args.latency_ms,
                      conditions=tuple(DEFAULT_CONDITIONS if args.conditions is None else args.conditions),
