@@ -159,18 +159,45 @@ def lateral_residuals(x: np.ndarray, points: np.ndarray, sides: np.ndarray) -> n
     return r[0] if np.ndim(x) == 1 else r
 
 
-def centerline_points(model: LaneModel, s: Sequence[float]) -> np.ndarray:
-    """Centre-line points ``(N, 2)`` (vehicle frame, m) at arc lengths ``s`` (m) from the foot point."""
+def centerline_points(model: LaneModel, s: Sequence[float], offset_m: float = 0.0) -> np.ndarray:
+    """Centre-line points ``(N, 2)`` (vehicle frame, m) at arc lengths ``s`` (m) from the foot point; with
+    ``offset_m``, the points that far left (+) or right (-) of them along the lane's normal (a line of the
+    lane: ``+-w / 2``)."""
     s = np.asarray(s, dtype=np.float64)
     d, psi, k = model.lateral_offset_m, model.heading_error_rad, model.curvature
     if abs(k) < 1e-9:
         lu, lv = s, np.zeros_like(s)
     else:
         lu, lv = np.sin(k * s) / k, (1.0 - np.cos(k * s)) / k
+    if offset_m:
+        lu, lv = lu - offset_m * np.sin(k * s), lv + offset_m * np.cos(k * s)
     # lane frame -> vehicle frame: p_v = Rot(-psi) (p_lane - (0, d))
     c, sn = math.cos(psi), math.sin(psi)
     lv = lv - d
     return np.column_stack([c * lu + sn * lv, -sn * lu + c * lv])
+
+
+def line_guides(model: Optional[LaneModel], reach_m: float = 30.0,
+                step_m: float = 0.5) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """The model's left and right lines as vehicle-frame ground points ``((N, 2), (N, 2))`` from the foot point
+    to ``reach_m`` ahead: where a guided detector searches (:meth:`LaneModelEstimator.predict`); None when the
+    model has no usable state."""
+    if model is None or not model.valid or not math.isfinite(model.lane_width_m):
+        return None
+    s = np.arange(0.0, float(reach_m) + 1e-9, float(step_m))
+    half = 0.5 * float(model.lane_width_m)
+    return centerline_points(model, s, half), centerline_points(model, s, -half)
+
+
+def guide_detector(detector: Any, prediction: Optional[LaneModel]) -> bool:
+    """Hand a guided detector (one with ``set_guide``: ``birdseye_track``) the predicted lines for its next frame;
+    returns whether it took a guide.  Other detectors are left alone."""
+    set_guide = getattr(detector, "set_guide", None)
+    if set_guide is None:
+        return False
+    lines = line_guides(prediction)
+    set_guide(lines)
+    return lines is not None
 
 
 def lookahead_point(model: LaneModel, distance_m: float) -> Tuple[float, float]:
@@ -446,6 +473,13 @@ class LaneTracker:
         return LaneModel.from_state(LaneModelStatus.TRACKED, self._x, self._P, conf_in, used=len(kept),
                                     rejected=rejected)
 
+    def prediction(self) -> Optional[LaneModel]:
+        """The state as predicted now (PREDICTED; None before the first fit and once LOST): what the next
+        frame should show."""
+        if self._x is None or self._lost:
+            return None
+        return self._blind_model(0)
+
     def _blind_model(self, rejected: int) -> LaneModel:
         if self._x is None:
             return LaneModel(LaneModelStatus.NONE, lines_rejected=rejected)
@@ -490,6 +524,15 @@ class LaneModelEstimator:
         self.tracker.reset()
         self._last_cy = None
 
+    def predict(self, distance_m: float, yaw_change_rad: float) -> Optional[LaneModel]:
+        """Move the tracker by the vehicle's motion since the previous frame BEFORE the detector runs, and return
+        the prediction (None without the tracker, before its first fit or once LOST): a guided detector searches
+        around its lines (:func:`line_guides`).  The frame's :meth:`process` must then get no motion (0, 0)."""
+        if not self.config.tracker:
+            return None
+        self.tracker.predict(distance_m, yaw_change_rad)
+        return self.tracker.prediction()
+
     def process(self, estimate: LaneEstimate, geometry: CameraGeometry, roi_origin: Tuple[float, float],
                 distance_m: float = 0.0, yaw_change_rad: float = 0.0) -> Tuple[LaneModel, LaneEstimate]:
         """One frame.
@@ -498,7 +541,8 @@ class LaneModelEstimator:
             estimate: the detector's result.
             geometry: the camera.
             roi_origin: the ROI's origin in the full frame (px).
-            distance_m, yaw_change_rad: the vehicle's motion since the previous frame (tracker only).
+            distance_m, yaw_change_rad: the vehicle's motion since the previous frame (tracker only; 0 when
+                :meth:`predict` already applied it for this frame).
 
         Returns:
             ``(model, estimate for lane/center)``.

@@ -1,8 +1,10 @@
 #!/usr/bin/env python3
-"""rostest: the lane tracker and pure pursuit in the closed loop with the simulator: the car drives 15 m of the
+"""rostest: the lane tracker and pure pursuit in the closed loop with the simulator (DBSCAN: tracker_pursuit_sim.test;
+birdseye_track searching around the tracker's prediction: tracker_guided_sim.test): the car drives 15 m of the
 outer lane (through its first corner) without a departure; lane/model comes with every lane/center (same stamps,
 so at the detector's rate), mostly TRACKED, and agrees with the simulator's ground truth."""
 import sys
+import time
 import unittest
 
 import rospy
@@ -17,6 +19,13 @@ class TestTrackerPursuit(unittest.TestCase):
         rospy.init_node("test_tracker_pursuit")
         self.assertEqual(rospy.get_param("/vehicle_controller/steering_law"), "pure_pursuit")
         self.assertTrue(rospy.get_param("/lane_detector/lane_model/tracker"))
+        if rospy.get_param("/lane_detector/algorithm") == "birdseye_track":  # tracker_guided_sim.test
+            # its dynamic_reconfigure server has set the default on the node's namespace by now
+            for _ in range(300):
+                if rospy.has_param("/lane_detector/guide_from_tracker"):
+                    break
+                time.sleep(0.1)
+            self.assertTrue(rospy.get_param("/lane_detector/guide_from_tracker"))
         truth = Collector("sim/truth", SimTruth, queue_size=5000)
         centers = Collector("lane/center", LaneCenter, queue_size=2000)
         models = Collector("lane/model", LaneModel, queue_size=2000)

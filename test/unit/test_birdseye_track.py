@@ -254,3 +254,75 @@ def test_debug_image_shows_the_input_and_the_grid() -> None:
     # The grid's columns are the ground's lateral axis: both lines appear, about a lane width (3 m) apart.
     cols = np.flatnonzero(bev[-10:].max(axis=0) > 0)
     assert cols.size and (cols.max() - cols.min()) * (2 * 2.6 / 160) == pytest.approx(3.0, abs=0.25)
+
+
+def _guide_for(scene: F.LaneScene) -> tuple:
+    """The scene's left and right lines as vehicle-frame ground points (x forward, y left; the camera's ground
+    point is the origin): what the lane tracker predicts when it tracks this scene."""
+    x = np.arange(0.0, 30.0, 0.5)
+    centre = -F.centre_x_m(scene, x)  # F: X right, Y forward
+    half = 0.5 * scene.lane_width_m
+    return np.column_stack([x, centre + half]), np.column_stack([x, centre - half])
+
+
+def test_the_trackers_prediction_guides_the_search() -> None:
+    """A lane that moved 0.95 m (beyond the windows around the last fits: a full search without a guide) is found
+    in the windows around the tracker's prediction; the prediction serves one frame, then the fits guide again."""
+    det = detector()
+    det.detect(F.lane_mask(F.LaneScene(lateral_m=-0.5)))
+    jumped = F.LaneScene(lateral_m=0.45, heading_rad=0.02)
+    det.set_guide(_guide_for(jumped))
+    est = det.detect(F.lane_mask(jumped)).estimate
+    assert (det.last_guide, det.last_search) == ("tracker", "guided")
+    assert est.status == LaneStatus.TWO_LINES and centre_error(est, jumped) < TOL_PX
+    est = det.detect(F.lane_mask(jumped)).estimate
+    assert (det.last_guide, det.last_search) == ("own", "guided") and centre_error(est, jumped) < TOL_PX
+
+
+def test_a_wrong_prediction_falls_back_to_the_full_search() -> None:
+    det = detector()
+    scene = F.LaneScene(lateral_m=0.2)
+    det.set_guide(_guide_for(F.LaneScene(lateral_m=-1.3)))  # 1.5 m off: half a lane, no line in its windows
+    est = det.detect(F.lane_mask(scene)).estimate
+    assert (det.last_guide, det.last_search) == ("tracker", "full")
+    assert est.status == LaneStatus.TWO_LINES and centre_error(est, scene) < TOL_PX
+
+
+def test_guide_from_tracker_off_ignores_the_prediction() -> None:
+    det = detector(guide_from_tracker=False)
+    det.detect(F.lane_mask(F.LaneScene(lateral_m=-0.5)))
+    jumped = F.LaneScene(lateral_m=0.45)
+    det.set_guide(_guide_for(jumped))
+    est = det.detect(F.lane_mask(jumped)).estimate
+    assert (det.last_guide, det.last_search) == ("own", "full") and centre_error(est, jumped) < TOL_PX
+
+
+def test_a_prediction_that_misses_the_grid_is_no_guide() -> None:
+    det = detector()
+    far = np.column_stack([np.arange(60.0, 70.0, 0.5), np.zeros(20)])  # all beyond the grid's range
+    det.set_guide((far, far - [0.0, 3.0]))
+    assert det.detect(F.lane_mask(F.LaneScene())).estimate.status == LaneStatus.TWO_LINES
+    assert det.last_guide == "none" and det.last_search == "full"
+
+
+@pytest.mark.parametrize("bad", [(np.zeros((5, 3)), np.zeros((5, 2))), (np.full((5, 2), np.nan), np.zeros((5, 2))),
+                                 ("left", "right"), (np.zeros((5, 2)),)])
+def test_set_guide_rejects_malformed_lines(bad) -> None:
+    det = detector()
+    with pytest.raises(ValueError, match="set_guide"):
+        det.set_guide(bad)
+    det.set_guide(None)  # and None clears it
+    assert det.detect(F.lane_mask(F.LaneScene())).estimate.status == LaneStatus.TWO_LINES
+
+
+def test_a_guide_along_a_tight_curve_uses_its_first_pass_through_the_grid() -> None:
+    """The tracker's lines are arcs 30 m long: on an 8 m curve they come back into the grid's range on the far
+    side of the circle, which must not bend the guide (it did: a guide 9 m off, a centre 800 px off)."""
+    from lane_following.lane_model import LaneModel, LaneModelStatus, line_guides
+
+    scene = F.LaneScene(curvature=-1.0 / 8.0)  # F: > 0 bends right; the lane model: > 0 turns left
+    det = detector()
+    det.set_guide(line_guides(LaneModel(LaneModelStatus.PREDICTED, 0.0, 0.0, 1.0 / 8.0, 3.0), reach_m=60.0))
+    est = det.detect(F.lane_mask(scene)).estimate
+    assert (det.last_guide, det.last_search) == ("tracker", "guided")
+    assert est.status == LaneStatus.TWO_LINES and centre_error(est, scene) < TOL_PX

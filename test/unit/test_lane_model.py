@@ -17,6 +17,9 @@ from lane_following.lane_model import (
     LaneModelStatus,
     LaneTracker,
     centerline_points,
+    guide_detector,
+    lateral_residuals,
+    line_guides,
     lookahead_point,
     measure,
 )
@@ -253,3 +256,53 @@ def test_a_detectors_held_estimate_is_not_fused(course) -> None:
     held = LaneEstimate(LaneStatus.HELD, seen.cx, seen.cy, seen.width, seen.height, seen.lines, 0.25)
     m, out = est.process(held, GEO, ROI, distance_m=0.1)
     assert m.status == LaneModelStatus.PREDICTED and m.lines_used == 0 and out.status == LaneStatus.HELD
+
+
+# ------------------------------------------------------------------ the tracker's prediction as a search guide
+
+@pytest.mark.parametrize("kappa", [0.0, 0.1, -0.25])
+def test_line_guides_lie_on_the_lines_the_tracker_measures(kappa) -> None:
+    """The guide's points are the lines of the state as the tracker's own measurement model has them."""
+    model = LaneModel(LaneModelStatus.TRACKED, 0.2, 0.05, kappa, 3.2)
+    left, right = line_guides(model, reach_m=8.0, step_m=0.25)
+    assert left.shape == right.shape == (33, 2)
+    assert np.abs(lateral_residuals(model.state(), left, np.ones(len(left)))).max() < 1e-9
+    assert np.abs(lateral_residuals(model.state(), right, -np.ones(len(right)))).max() < 1e-9
+    # at the foot point: the lines are w/2 either side of the centre, the vehicle 0.2 m left of it
+    assert left[0, 1] == pytest.approx(1.6 - 0.2 * math.cos(0.05), abs=0.02)
+    assert right[0, 1] == pytest.approx(-1.6 - 0.2 * math.cos(0.05), abs=0.02)
+    assert line_guides(None) is None and line_guides(LaneModel(LaneModelStatus.LOST)) is None
+
+
+def test_predict_before_the_detector_is_the_same_as_moving_in_process(course) -> None:
+    lane = course.lanes["outer"]
+    seen = _truth_estimate(lane, _pose(lane, 14.0, 0.2, 0.05))
+    later = _truth_estimate(lane, _pose(lane, 15.0, 0.2 + math.sin(0.05), 0.05))
+    a, b = LaneModelEstimator(LaneModelConfig(tracker=True)), LaneModelEstimator(LaneModelConfig(tracker=True))
+    assert a.predict(1.0, 0.0) is None  # nothing tracked yet
+    a.process(seen, GEO, ROI)
+    b.process(seen, GEO, ROI)
+    first = a.tracker.prediction()
+    predicted = a.predict(1.0, 0.0)
+    assert predicted.status == LaneModelStatus.PREDICTED
+    assert predicted.lateral_offset_m == pytest.approx(first.lateral_offset_m + math.sin(first.heading_error_rad),
+                                                       abs=0.01)
+    ma, _ = a.process(later, GEO, ROI)  # the motion was applied by predict
+    mb, _ = b.process(later, GEO, ROI, distance_m=1.0)
+    assert ma.status == mb.status == LaneModelStatus.TRACKED
+    assert np.allclose(ma.state(), mb.state(), atol=1e-12)
+    assert LaneModelEstimator(LaneModelConfig(tracker=False)).predict(1.0, 0.0) is None
+
+
+def test_guide_detector_hands_over_the_lines_or_none() -> None:
+    class Guided:
+        got = "never"
+
+        def set_guide(self, lines):
+            self.got = lines
+
+    det = Guided()
+    assert guide_detector(det, LaneModel(LaneModelStatus.PREDICTED, 0.0, 0.0, 0.0, 3.0))
+    assert len(det.got) == 2 and det.got[0][0, 1] == pytest.approx(1.5)
+    assert not guide_detector(det, None) and det.got is None  # no prediction: the detector's own guides
+    assert not guide_detector(object(), LaneModel(LaneModelStatus.PREDICTED, 0.0, 0.0, 0.0, 3.0))

@@ -10,9 +10,12 @@ the row; this one works in metres on the ground, where the lane is two near-para
    (:class:`lane_following.geometry.CameraGeometry`, ``cfg/LaneModel.cfg``'s ``camera_geometry``) once, and
    again only when the geometry, the input size or the grid's parameters change.  Cells at or above
    ``paint_level`` are paint points ``(x, y)`` in metres.
-2. **Guided search.**  Each line is looked for within +-``window_half_m`` of its previous fit (of the last
-   frame it was seen in, for up to ``hold_frames`` frames; a line inferred from the width prior is a guide
-   too), so clutter beyond the windows costs nothing and cannot be chosen.
+2. **Guided search.**  Each line is looked for within +-``window_half_m`` of its guide, so clutter beyond the
+   windows costs nothing and cannot be chosen.  The guide is the lane tracker's prediction of the line for this
+   frame where there is one (:meth:`BirdseyeTrackDetector.set_guide`, ``guide_from_tracker``: the tracked lane
+   moved on by the vehicle's motion since the last frame, held through blind stretches until the tracker
+   declares the lane lost), else the line's previous fit (of the last frame it was seen in, for up to
+   ``hold_frames`` frames; a line inferred from the width prior is a guide too).
 3. **Full search** when neither line is found near its guide (or there is none: the first frame, a lane
    lost): a column histogram of the near half of the grid, the best pair of peaks a lane width apart
    (+-``width_tolerance_m``) on either side of the vehicle, else the strongest peak alone; from each, sliding
@@ -82,6 +85,7 @@ class BirdseyeTrackConfig(ConfigBase):
     max_range_m: float = cfg_field(20.0, 2.0, 200.0)
     paint_level: int = cfg_field(96, 1, 255)
     window_half_m: float = cfg_field(0.35, 0.02, 3.0)
+    guide_from_tracker: bool = cfg_field(True)
     hold_frames: int = cfg_field(5, 0, 1000)
     search_windows: int = cfg_field(6, 1, 50)
     search_half_m: float = cfg_field(0.4, 0.02, 3.0)
@@ -260,9 +264,11 @@ class BirdseyeTrackDetector(LaneDetector):
 
     def reset(self) -> None:
         self._guide = [None, None]  # type: List[Optional[LineFit]]
+        self._tracker_guide = None  # type: Optional[Tuple[np.ndarray, np.ndarray]]
         self._missed = [0, 0]
         self._width = float(self.config.lane_width_m)
         self.last_search = "none"  # "guided" | "full" | "none": how the last frame's lines were found
+        self.last_guide = "none"  # "tracker" | "own" | "none": what guided the last frame's search
 
     def configure(self, config: ConfigBase) -> None:
         old = self.config
@@ -289,6 +295,48 @@ class BirdseyeTrackDetector(LaneDetector):
             geometry = scaled_geometry(geometry, int(frame_size[0]), int(frame_size[1]))
         self._geometry = geometry
         self._origin = None if origin is None else (float(origin[0]), float(origin[1]))
+
+    def set_guide(self, lines: Optional[Tuple[np.ndarray, np.ndarray]]) -> None:
+        """The lane tracker's prediction of the left and right lines for the NEXT frame: vehicle-frame ground
+        points ``((N, 2), (N, 2))`` (m, :func:`lane_following.lane_model.line_guides`), or None (no tracked
+        lane: the previous fits guide).  Used once, by the next :meth:`detect`, when ``guide_from_tracker``.
+
+        Raises:
+            ValueError: not two ``(N, 2)`` arrays of finite numbers.
+        """
+        if lines is None:
+            self._tracker_guide = None
+            return
+        try:
+            left, right = (np.asarray(a, dtype=np.float64) for a in lines)
+        except (TypeError, ValueError):
+            raise ValueError("set_guide expects (left, right) point arrays or None") from None
+        for a in (left, right):
+            if a.ndim != 2 or a.shape[1] != 2 or not np.isfinite(a).all():
+                raise ValueError("set_guide: each line must be an (N, 2) array of finite ground points (m), "
+                                 "got shape %s" % (a.shape,))
+        self._tracker_guide = (left, right)
+
+    def _guides_from_tracker(self, grid: _Grid) -> Optional[List[Optional[LineFit]]]:
+        """The tracker's lines as guides on this grid (a quadratic in ``t`` over the grid's range), or None."""
+        lines, self._tracker_guide = self._tracker_guide, None
+        if lines is None or not self.config.guide_from_tracker:  # type: ignore[attr-defined]
+            return None
+        out = []  # type: List[Optional[LineFit]]
+        for pts in lines:
+            inside = (pts[:, 0] >= grid.x_near - 1.0) & (pts[:, 0] <= grid.x_far + 1.0)
+            # Only the first pass through the grid's range: a line along a tight curve comes back into it
+            # farther along (the far side of the circle), which is not the stretch the grid sees.
+            idx = np.flatnonzero(inside)
+            if len(idx) < 3:
+                return None  # the prediction does not reach the grid (e.g. a tight turn): no guide from it
+            stop = np.flatnonzero(np.diff(idx) != 1)
+            run = idx[:stop[0] + 1] if len(stop) else idx
+            if len(run) < 3:
+                return None
+            c = np.polyfit(pts[run, 0] - grid.x_ref, pts[run, 1], 2)[::-1]
+            out.append(LineFit(np.ascontiguousarray(c), 0, 0.0, grid.x_near, grid.x_far, False))
+        return out
 
     def limits(self) -> Tuple[float, float, float]:
         """``window_half_m``, ``search_half_m`` and ``width_tolerance_m`` as used: each clamped below
@@ -399,10 +447,12 @@ class BirdseyeTrackDetector(LaneDetector):
         windows = []  # type: List[Any]  # for the debug image
 
         found = [None, None]  # type: List[Optional[LineFit]]
-        guided = any(self._guide[s] is not None for s in _SIDES)
+        guides = self._guides_from_tracker(grid) or self._guide
+        self.last_guide = "tracker" if guides is not self._guide else ("own" if any(guides) else "none")
+        guided = any(guides[s] is not None for s in _SIDES)
         if guided:
             for s in _SIDES:
-                guide = self._guide[s]
+                guide = guides[s]
                 if guide is None:
                     continue
                 sel = np.abs(py - _poly(guide.coeffs, pt)) < self.limits()[0]

@@ -33,7 +33,7 @@ from lane_following.evaluation.attempt import (
     time_limit_s,
 )
 from lane_following.geometry import CameraGeometry
-from lane_following.lane_model import LaneModelEstimator, lane_model_configs
+from lane_following.lane_model import LaneModelEstimator, guide_detector, lane_model_configs
 from lane_following.preprocess import PreprocessConfig, Preprocessor, roi_bounds
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
 
@@ -340,14 +340,18 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
             # The node takes the newest frame only (queue_size=1 / the async worker): a frame that comes while
             # the previous one is still being processed is dropped, as on the car.
             t0 = time.perf_counter()
-            det_input = pre.crop_gray(frame) if det.INPUT == "gray" else pre.process(frame).image
-            est = det.detect(det_input).estimate
             # The lane model (and, with the tracker, the lane centre the controller sees), moved on by the
-            # odometry since the previous frame, as the lane detector node does.
+            # odometry since the previous frame, as the lane detector node does: with the tracker, before the
+            # detector runs, so that a guided detector searches around the tracker's prediction.
             now_odo = (sim.truth.distance, sim.truth.yaw)
             ds, dyaw = (0.0, 0.0) if odo is None else (
                 now_odo[0] - odo[0], (now_odo[1] - odo[1] + math.pi) % (2.0 * math.pi) - math.pi)
             odo = now_odo
+            if lane_model.config.tracker:
+                guide_detector(det, lane_model.predict(ds, dyaw))
+                ds, dyaw = 0.0, 0.0  # applied
+            det_input = pre.crop_gray(frame) if det.INPUT == "gray" else pre.process(frame).image
+            est = det.detect(det_input).estimate
             model = None
             if lane_model.config.tracker or ctrl_cfg.steering_law != "paper":
                 # (the paper's configuration skips it: its trials and their charged frame times stay as they were)

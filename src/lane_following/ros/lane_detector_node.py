@@ -47,7 +47,7 @@ from lane_following.cfg import LaneModelConfig as LaneModelCfgType
 from lane_following.detectors import ALGORITHMS, LaneEstimate, detector_class
 from lane_following.geometry import CameraGeometry, CameraGeometryConfig, GeometryError, roi_origin
 from lane_following.imgmsg import ImageFormatError, image_to_mono8
-from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator
+from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator, guide_detector
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.msg import UlcCmd
@@ -195,14 +195,9 @@ class LaneDetectorNode:
     def _on_cmd_vel(self, msg: Twist) -> None:
         self._command = (max(0.0, float(msg.linear.x)), float(msg.angular.z))
 
-    def _lane_model(self, est: LaneEstimate, stamp: float,
-                    want_model: bool = True) -> Tuple[Optional[LaneModel], LaneEstimate]:
-        """The frame's lane model and the estimate to publish (call with the lock held).
-
-        Without the tracker the estimate passes unchanged, so while ``want_model`` is false (nobody
-        subscribes lane/model: the paper's steering law) the model's fit (about 1 ms a frame) is skipped
-        and the model is None; the motion bookkeeping runs either way.
-        """
+    def _motion(self, stamp: float) -> Tuple[float, float]:
+        """The vehicle's travelled distance and yaw change since the previous frame (call with the lock held,
+        once per frame): odometry where it is heard, else the commanded motion."""
         dt = 0.0 if self._frame_stamp is None else min(max(stamp - self._frame_stamp, 0.0), 1.0)
         self._frame_stamp = stamp
         if self._odom_heard is None or rospy.get_time() - self._odom_heard > ODOM_TIMEOUT:
@@ -213,10 +208,29 @@ class LaneDetectorNode:
         ds, dyaw = (0.0, 0.0) if self._odo_at_frame is None else (now[0] - self._odo_at_frame[0],
                                                                    now[1] - self._odo_at_frame[1])
         self._odo_at_frame = now
+        return ds, dyaw
+
+    def _lane_model(self, est: LaneEstimate, motion: Tuple[float, float],
+                    want_model: bool = True) -> Tuple[Optional[LaneModel], LaneEstimate]:
+        """The frame's lane model and the estimate to publish (call with the lock held); ``motion`` is
+        :meth:`_motion`'s, (0, 0) when :meth:`_guide` already moved the tracker by it.
+
+        Without the tracker the estimate passes unchanged, so while ``want_model`` is false (nobody
+        subscribes lane/model: the paper's steering law) the model's fit (about 1 ms a frame) is skipped
+        and the model is None.
+        """
         if not want_model and not self.lane_model.config.tracker:
             return None, est
         origin = roi_origin((self.geometry.width, self.geometry.height), (est.width, est.height))
-        return self.lane_model.process(est, self.geometry, origin, ds, dyaw)
+        return self.lane_model.process(est, self.geometry, origin, motion[0], motion[1])
+
+    def _guide(self, motion: Tuple[float, float]) -> Tuple[float, float]:
+        """With the tracker: move it by this frame's motion now and hand a guided detector its prediction
+        (birdseye_track searches around it); returns the motion left for :meth:`_lane_model`."""
+        if not self.lane_model.config.tracker:
+            return motion
+        guide_detector(self.detector, self.lane_model.predict(motion[0], motion[1]))
+        return 0.0, 0.0
 
     def _on_image(self, msg: Image) -> None:
         try:
@@ -238,8 +252,10 @@ class LaneDetectorNode:
         want_model = has_subscribers(self.pub_model)
         try:
             with self._lock:
+                # The motion bookkeeping runs for every frame, the lane model only where it is used.
+                motion = self._guide(self._motion(stamp_to_sec(header.stamp)))
                 out = self.detector.detect(gray, debug=want_debug)
-                model, est = self._lane_model(out.estimate, stamp_to_sec(header.stamp), want_model)
+                model, est = self._lane_model(out.estimate, motion, want_model)
         except ValueError as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: frame rejected: %s" % exc)
