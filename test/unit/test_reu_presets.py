@@ -17,7 +17,8 @@ W = 640  # px, the ACTor camera width the original's pixel values refer to
 # The original's values (issue 15), in our names: {algorithm: {section: {key: value}}}.
 GENERIC = {"preprocessor_mode": "generic", "crop_top_frac": 0.55, "blur_enable": True, "blur_kernel": 5,
            "grayscale_enable": True, "threshold_enable": True, "threshold_mode": "fixed", "threshold_lower": 220,
-           "canny_enable": True}
+           "canny_enable": True, "mask_enable": False, "warp_enable": False,
+           "squeeze_factor_top": 0.1, "squeeze_factor_bottom": 0.4}
 CONTROLLER = {"speed": 1.0, "twist_law": "reu", "twist_multiplier": 1.0, "sensitivity": 1.0,
               "accel_limit": 0.0, "decel_limit": 0.0, "drive_on": False}
 ORIGINAL = {
@@ -144,3 +145,20 @@ def test_lsrl_reu_window_options_are_off_in_our_presets() -> None:
     for setting in ("course", "highway"):
         cfg = LsrlConfig.from_mapping(load_preset("lsrl", setting).get("lane_detector", {}), strict=True)
         assert (cfg.crop_lines_hor, cfg.crop_lines_ver, cfg.triangle_mask) == (1.0, 0.0, False)
+
+
+def test_the_easy_birdseye_squeeze_is_the_originals() -> None:
+    """The original node moved the ROI's top corners ``0.2 * cols / 2`` and the bottom ones ``0.8 * cols / 2``
+    inward (its factors are of the half width, ours of the width): the same corners at 640 px, within a pixel."""
+    import cv2
+
+    from lane_following.preprocess import squeeze_matrix
+
+    cfg = load_preset("dbscan", "reu")["preprocessor"]
+    rows = 216  # the ROI under crop 55 % of 480
+    m = squeeze_matrix(rows, W, cfg["squeeze_factor_top"], cfg["squeeze_factor_bottom"])
+    corners = np.array([[[0.0, 0.0], [W - 1.0, 0.0], [W - 1.0, rows - 1.0], [0.0, rows - 1.0]]], np.float32)
+    got = cv2.perspectiveTransform(corners, m)[0]
+    half = W / 2.0
+    want = [[0.2 * half, 0.0], [W - 0.2 * half, 0.0], [W - 0.8 * half, rows], [0.8 * half, rows]]
+    assert np.abs(got - np.array(want)).max() <= 1.0 + 1e-6, got

@@ -1,7 +1,10 @@
 # Preset: largest_contour as the original REU code ran it (setting "reu": the original's default values,
 # each commented with its original name; the course camera, 640x480). `lanefollow trial --preset reu`,
 # `roslaunch lane_following follow_lane_one_car.launch lane_detector:=largest_contour` (preset:=reu).
-# Not reproduced: the generic preprocessor's warp and polygon mask (their original values are not known here).
+# The generic preprocessor's polygon mask and perspective warp were off in the original node (use_poly_mask /
+# use_warp_perspective false; their corner values the whole image and the identity), as here; its easy_birdseye
+# squeeze factors (top 0.2, bottom 0.8 of the half width) are set for preprocessor:=easy_birdseye. Values are
+# the nodes' initial ones: their .cfg defaults, which the reconfigure server applies at start, were not read.
 preprocessor:
   preprocessor_mode: generic  # pin: preprocessor:=generic
   crop_top_frac: 0.55  # crop top 55 % (the launch yamls)
@@ -10,6 +13,10 @@ preprocessor:
   threshold_mode: fixed  # the original's global white threshold
   threshold_lower: 220  # white threshold >= 220
   canny_enable: true  # Canny on
+  mask_enable: false  # use_poly_mask false
+  warp_enable: false  # use_warp_perspective false
+  squeeze_factor_top: 0.1  # easy_birdseye squeeze_factor_top 0.2 (of the half width; ours: of the width)
+  squeeze_factor_bottom: 0.4  # easy_birdseye squeeze_factor_bottom 0.8 (of the half width)
 lane_detector:
   dilate_kernel_px: 5  # pin: dilate kernel 5x5
   dilate_iterations: 3  # pin: dilate 3 times
