@@ -129,3 +129,24 @@ def test_large_allocations_stay_on_the_heap_under_glibc() -> None:
     # glibc refuses a threshold above its maximum (mallopt returns 0): both values must be accepted.
     assert accepted is True
     assert common.MMAP_THRESHOLD_BYTES > 2 ** 24  # rospy's receive size of the image nodes (buff_size)
+
+
+def test_wall_ticker_shutdown_waits_for_the_tick_in_progress() -> None:
+    import threading
+
+    started, release, ended = threading.Event(), threading.Event(), []
+
+    def body(event) -> None:
+        started.set()
+        release.wait(2.0)
+        ended.append(time.monotonic())
+
+    ticker = common.WallTicker(0.01, body, lambda exc: None)
+    assert started.wait(2.0)
+    threading.Timer(0.2, release.set).start()
+    t0 = time.monotonic()
+    ticker.shutdown(wait_s=2.0)  # returns once the running tick has ended, and no tick follows
+    assert ended and ended[0] >= t0 and not ticker.is_alive()
+    n = len(ended)
+    time.sleep(0.05)
+    assert len(ended) == n

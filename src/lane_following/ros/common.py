@@ -288,8 +288,11 @@ class WallTicker:
             if due < now:  # fell behind (a loaded machine): the next tick a period from now, no burst
                 due = now + period
 
-    def shutdown(self) -> None:
+    def shutdown(self, wait_s: float = 0.0) -> None:
+        """Stop ticking; with ``wait_s``, wait up to that long for a tick in progress to end (not from a tick)."""
         self._stop.set()
+        if wait_s > 0.0 and threading.current_thread() is not self._thread:
+            self._thread.join(wait_s)
 
     def is_alive(self) -> bool:
         return self._thread.is_alive()

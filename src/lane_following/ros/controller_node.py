@@ -60,7 +60,7 @@ from lane_following.control.controller import (
 )
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
-from lane_following.ros.common import ReconfigureBridge, freeze_gc, heartbeat_timer, stamp_to_sec
+from lane_following.ros.common import ReconfigureBridge, WallTicker, freeze_gc, heartbeat_timer, stamp_to_sec
 from lane_following.ros.lane_msgs import msg_to_estimate, msg_to_model
 
 MODELS_KEPT = 8  # lane/model messages kept to pair with the lane/center of the same stamp
@@ -206,6 +206,15 @@ class VehicleControllerNode:
         self._send_stop("timer error: %s" % exc)
 
     def _on_shutdown(self) -> None:
+        # The heartbeat first: a tick still running when rospy closes the topics logged "publish() to a closed
+        # topic"; the stop below is then the node's last command.
+        timer = self._timer
+        if isinstance(timer, WallTicker):
+            timer.shutdown(wait_s=0.5)
+        elif timer is not None:  # a rospy.Timer (simulated time): a thread too
+            timer.shutdown()
+            if isinstance(timer, threading.Thread) and timer is not threading.current_thread():
+                timer.join(0.5)
         self._send_stop("node shutting down")
 
     # -- outputs -------------------------------------------------------------------------------
