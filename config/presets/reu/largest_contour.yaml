@@ -13,8 +13,8 @@ preprocessor:
   threshold_mode: fixed  # the original's global white threshold
   threshold_lower: 220  # white threshold >= 220
   canny_enable: true  # Canny on
-  mask_enable: false  # use_poly_mask false
-  warp_enable: false  # use_warp_perspective false
+  mask_enable: false  # pin: use_poly_mask false
+  warp_enable: false  # pin: use_warp_perspective false
   squeeze_factor_top: 0.1  # easy_birdseye squeeze_factor_top 0.2 (of the half width; ours: of the width)
   squeeze_factor_bottom: 0.4  # easy_birdseye squeeze_factor_bottom 0.8 (of the half width)
 lane_detector:
