@@ -15,8 +15,9 @@ torch = pytest.importorskip("torch", reason="DeepLSD needs torch")
 
 from lane_following import synth  # noqa: E402
 from lane_following.detectors import DETECTORS, LaneStatus  # noqa: E402
-from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector, join_line_clusters,  # noqa: E402
-                                              load_model, paint_filter, paint_image, same_line, segments_from_fields)
+from lane_following.detectors.deeplsd import (BUNDLED_WEIGHTS, DeepLsdConfig, DeepLsdDetector,  # noqa: E402
+                                              LineFields, join_line_clusters, load_model, paint_filter, paint_image,
+                                              paint_mask, same_line, segments_from_fields)
 from lane_following.detectors.deeplsd_net import (OFFICIAL_ARCH, CheckpointError, DeepLSDNet, NetArch,  # noqa: E402
                                                   expected_keys, infer_arch, load_checkpoint, save_checkpoint)
 from lane_following.detectors.deeplsd_train import (TrainConfig, line_fields, points_to_segments_distance,  # noqa: E402
@@ -171,6 +172,23 @@ def test_lane_filter_needs_the_image_for_the_paint_filter() -> None:
         det.lane_filter(segs, (120, 200), np.zeros((100, 200), np.uint8))
     assert len(det.lane_filter(segs, (120, 200), _road_with_marks())) == 1
     assert len(DeepLsdDetector(DeepLsdConfig(paint_contrast=0.0)).lane_filter(segs, (120, 200))) == 1
+
+
+def test_paint_mask_is_the_dilated_threshold_of_the_input() -> None:
+    img = _road_with_marks()
+    img[:, 70:73] = 170  # exactly the threshold: not brighter, not paint (cv2.THRESH_BINARY, as the original)
+    img[:, 80:83] = 171
+    plain = paint_mask(img, 170, 1, blur_px=1)
+    assert set(np.unique(plain)) == {0, 255}
+    assert np.flatnonzero(plain[60]).tolist() == list(range(37, 44)) + [80, 81, 82]
+    dilated = paint_mask(img, 170, 5, blur_px=1)  # a 5x5 square: 2 px more on each side
+    assert np.flatnonzero(dilated[60]).tolist() == list(range(35, 46)) + list(range(78, 85))
+    # Dilating the frame before the threshold (the original's order) gives the same mask.
+    grey_dilated = cv2.dilate(img, np.ones((5, 5), np.uint8))
+    np.testing.assert_array_equal(dilated, cv2.threshold(grey_dilated, 170, 255, cv2.THRESH_BINARY)[1])
+    smooth = paint_mask(img, 170, 5)  # the 5x5 Gaussian softens only the edges
+    assert smooth[60, 40] == 255 and smooth[60, 20] == 0 and 0 < smooth[60, 35] < 255
+    assert paint_mask(img, 230, 5).max() == 0  # nothing brighter than 230: the network would see black
 
 
 def _curve(y0: float, y1: float, shift: float = 0.0) -> np.ndarray:
@@ -482,6 +500,64 @@ def test_mask_keeps_only_segments_inside_the_polygon(straight_frame) -> None:
         DeepLsdConfig(mask_enable=True, mask_polygon="0,0;1,1")
     with pytest.raises(ConfigError):
         DeepLsdConfig(centre_mode="median")
+
+
+def test_paint_mask_threshold_feeds_the_network_the_mask(straight_frame) -> None:
+    _, gray = straight_frame
+    masked = DeepLsdDetector(DeepLsdConfig(paint_mask_threshold=170, paint_mask_dilate_px=5))
+    a = masked.predict_fields(gray)
+    b = DeepLsdDetector().predict_fields(paint_mask(gray, 170, 5))
+    np.testing.assert_array_equal(a.df, b.df)
+    np.testing.assert_array_equal(a.line_level, b.line_level)
+    assert not np.array_equal(a.df, DeepLsdDetector().predict_fields(gray).df)  # the option changed the input
+
+
+def test_paint_mask_drops_lines_darker_than_the_threshold(straight_frame) -> None:
+    fr, gray = straight_frame
+    dim = gray.copy()
+    dim[:, 320:] = (dim[:, 320:] * 0.65).astype(np.uint8)  # the right line's paint at grey <= 149
+    assert dim[:, 320:].max() < 170 < dim[:, :320].max()
+    for contrast in (30.0, 0.0):
+        grey_in = DeepLsdDetector(DeepLsdConfig(paint_contrast=contrast)).detect(dim).estimate
+        assert grey_in.status == LaneStatus.TWO_LINES  # on the grey texture both lines are still lines
+        est = DeepLsdDetector(DeepLsdConfig(paint_contrast=contrast, paint_mask_threshold=170)).detect(dim).estimate
+        assert est.status == LaneStatus.ONE_LINE, contrast
+        assert est.lines[0][0] < 320 and est.lines[0][2] < 320  # the left line is the one kept
+        # Undimmed, the mask keeps both lines and the centre.
+        full = DeepLsdDetector(DeepLsdConfig(paint_contrast=contrast, paint_mask_threshold=170)).detect(gray).estimate
+        assert full.status == LaneStatus.TWO_LINES
+        assert abs(full.cx - fr.center_x[int(round(full.cy)) + ROI_TOP]) < 8.0
+
+
+def _dash_fields(spans, shape=(120, 200)) -> LineFields:
+    """Exact fields (``line_fields``) of dashes of one line ``x = 60 + 0.5 y`` over the row spans given."""
+    dashes = [np.array([[60.0 + 0.5 * a, a], [60.0 + 0.5 * b, b]]) for a, b in spans]
+    df, ll = line_fields(dashes, shape, 5.0)
+    return LineFields(df, ll, shape)
+
+
+def test_extension_joins_the_dashes_of_one_line() -> None:
+    # Three 20-row dashes 25 rows apart (28 px): farther apart than eps 25, so DBSCAN makes three clusters and
+    # the paper's plain choice takes two dashes of one line for the two lane lines.
+    fields = _dash_fields(((115.0, 95.0), (70.0, 50.0), (25.0, 5.0)))
+    plain = DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0, cut_spacing_px=0)
+    assert DeepLsdConfig().extension_factor == 1.0  # off by default
+    est, _ = DeepLsdDetector(plain).lane_from_fields(fields)
+    assert est.status == LaneStatus.TWO_LINES
+    # Extended 2x about their midpoints (10 rows more at each end) the gaps close to 5 rows: one line.
+    est, _ = DeepLsdDetector(plain.replace(extension_factor=2.0)).lane_from_fields(fields)
+    assert est.status == LaneStatus.ONE_LINE
+    y0, y1 = sorted((est.lines[0][1], est.lines[0][3]))
+    assert y0 < 5.0 and y1 > 115.0  # the line now spans all three dashes (and a little beyond their ends)
+
+
+def test_extension_past_the_border_is_dropped() -> None:
+    fields = _dash_fields(((119.0, 99.0), (60.0, 40.0)))
+    cfg = DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0, cut_spacing_px=0, extension_factor=3.0)
+    est, _ = DeepLsdDetector(cfg).lane_from_fields(fields)
+    assert est.status == LaneStatus.ONE_LINE
+    ys = (est.lines[0][1], est.lines[0][3])
+    assert max(ys) <= 119.0 and min(ys) < 30.0  # extended up 20 rows, but not below the image's last row
 
 
 def test_every_cfg_bound_runs() -> None:

@@ -5,6 +5,7 @@ Fixed latency makes the runs deterministic, so the assertions are exact where th
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
@@ -16,7 +17,7 @@ from lane_following.evaluation import attempt as attempt_mod
 from lane_following.evaluation import trial as trial_mod
 from lane_following.evaluation.trial import TrialError, TrialSetup, run_trial
 from lane_following.evaluation.trial import trial_summary_row as trial_module_summary
-from lane_following.params import ConfigBase
+from lane_following.params import ConfigBase, cfg_field
 from lane_following.presets import load_preset
 
 
@@ -28,6 +29,17 @@ class _Blind(LaneDetector):
 
     def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
         return LaneEstimate.none(image.shape[1], image.shape[0]), None
+
+
+@dataclass(frozen=True)
+class _CappedConfig(ConfigBase):
+    inference_rate_hz: float = cfg_field(2.0, 0.0, 200.0)
+
+
+class _CappedBlind(_Blind):
+    """:class:`_Blind` with an asynchronous detector's inference cap (DeepLSD's inference_rate_hz)."""
+
+    Config = _CappedConfig
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +99,18 @@ def test_lock_step_attempts_are_ended_by_the_shared_judge(monkeypatch) -> None:
     assert judge.startup_timeout == attempt_mod.LOCKSTEP_STARTUP_TIMEOUT_S
     lane_len = trial_mod.make_course("lot_h_replica").lanes["inner"].length_m
     assert judge.time_limit == pytest.approx(attempt_mod.time_limit_s(1, lane_len, 1.5, setup.time_limit_factor))
+
+
+@pytest.mark.parametrize("rate_hz", [2.0, 0.0])
+def test_inference_rate_cap_drops_the_frames_between_starts(rate_hz: float) -> None:
+    setup = TrialSetup(algorithm="blind", lane="inner", laps=1, attempts=1, latency_ms=5.0, record_signals=False)
+    final = run_trial(setup, detector_factory=lambda: _CappedBlind(_CappedConfig(rate_hz))).final
+    processed = len(final.frame_ms)
+    assert final.duration_s > 3.0
+    if rate_hz:  # one frame every 0.5 s of simulation time
+        assert abs(processed - rate_hz * final.duration_s) <= 2, (processed, final.duration_s)
+    else:  # every camera frame (the detector takes 5 ms)
+        assert processed > 10 * final.duration_s, (processed, final.duration_s)
 
 
 def test_fixed_latency_trial_is_deterministic() -> None:

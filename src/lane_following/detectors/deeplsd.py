@@ -3,8 +3,10 @@
 Pipeline per frame:
 
 1. the grayscale frame (``INPUT = "gray"``: the cropped grayscale ROI, not the
-   preprocessor's white mask: DeepLSD must see texture) is resized by
-   ``input_scale`` and passed through the DeepLSD network
+   preprocessor's white mask: DeepLSD must see texture; or, with
+   ``paint_mask_threshold > 0``, the original REU node's input, a dilated and
+   smoothed mask of the pixels brighter than the threshold: :func:`paint_mask`)
+   is resized by ``input_scale`` and passed through the DeepLSD network
    (:mod:`lane_following.detectors.deeplsd_net`), giving a line distance
    field ``df`` and a line angle field;
 2. line segments are extracted from the fields (:func:`segments_from_fields`):
@@ -17,9 +19,10 @@ Pipeline per frame:
 3. the paper's lane logic: polygon mask, length and slope filters, a paint
    filter (:func:`paint_filter`: DeepLSD finds dark lines too, and the course's
    tar seams, cracks and shadow edges outnumber its lane lines; only segments
-   brighter than the road around them are kept), points sampled along the
-   segments, DBSCAN, the two lines reaching nearest the bottom of the image
-   (the vehicle), where the clusters that continue a line already chosen (the
+   brighter than the road around them are kept), optionally the segments
+   lengthened about their midpoints (``extension_factor``, the original's
+   extension), points sampled along the segments, DBSCAN, the two lines
+   reaching nearest the bottom of the image (the vehicle), where the clusters that continue a line already chosen (the
    dashes of a centre line, a line broken by the cut lines or the image
    border) are joined to it rather than taken for the other line
    (:func:`join_line_clusters`); lane centre between the two lines (the mean
@@ -41,7 +44,9 @@ option is off by default: it doubles the network time.
 
 The detector is stateless between frames (no HELD status); the asynchronous
 node (paper: inference took 0.15 s, so the centre is published from the last
-finished frame) holds the last estimate.  For such a node the two halves are
+finished frame) holds the last estimate, re-published at ``publish_rate_hz``;
+``inference_rate_hz`` caps how often it infers (the original: 5 Hz inference,
+60 Hz re-publishing).  For such a node the two halves are
 separately callable: :meth:`DeepLsdDetector.predict_fields` (the network, the
 slow part) and :meth:`DeepLsdDetector.lane_from_fields`.
 
@@ -100,6 +105,8 @@ MIN_NET_SIDE_PX = 8  # three 2x poolings need at least this many pixels per side
 #: "common_row" = each cluster's least-squares line x(y) at the mean centroid row, averaged (the centroids of
 #: a dashed and a solid line sit at different rows, which biases the literal mean).
 CENTRE_MODES = ("centroid", "common_row")
+#: The original REU node smoothed its paint mask with a 5x5 Gaussian before inference (``paint_mask``).
+PAINT_MASK_BLUR_PX = 5
 SIDE_SLOPE = common.SIDE_SLOPE  # |dx/dy| above which a single line's lean (not its position) tells which side it is
 
 
@@ -113,6 +120,8 @@ class DeepLsdConfig(ConfigBase):
     input_scale: float = cfg_field(0.25, 0.05, 1.0)
     num_threads: int = cfg_field(0, 0, 64)
     flip_average: bool = cfg_field(False)
+    paint_mask_threshold: int = cfg_field(0, 0, 254)
+    paint_mask_dilate_px: int = cfg_field(5, 1, 31)
     df_threshold_px: float = cfg_field(3.0, 0.5, 5.0)
     lsd_angle_tol_deg: float = cfg_field(22.5, 1.0, 60.0)
     lsd_density: float = cfg_field(0.7, 0.0, 0.99)
@@ -126,6 +135,7 @@ class DeepLsdConfig(ConfigBase):
     min_abs_slope: float = cfg_field(0.3, 0.0, 100.0)
     paint_contrast: float = cfg_field(30.0, 0.0, 255.0)
     paint_window_px: int = cfg_field(31, 3, 255)
+    extension_factor: float = cfg_field(1.0, 1.0, 5.0)
     point_step_px: float = cfg_field(4.0, 0.5, 100.0)
     max_points: int = cfg_field(2000, 10, 20000)
     eps_px: float = cfg_field(25.0, 1.0, 1000.0)
@@ -137,6 +147,7 @@ class DeepLsdConfig(ConfigBase):
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
     # asynchronous node (paper section VI-5: inference must not hold up the DBW heartbeat)
     publish_rate_hz: float = cfg_field(30.0, 1.0, 200.0)
+    inference_rate_hz: float = cfg_field(0.0, 0.0, 200.0)
     stale_s: float = cfg_field(0.5, 0.05, 5.0)
 
     def check(self) -> None:
@@ -420,8 +431,38 @@ def _merge_parallel(segs: np.ndarray, tol_px: float, angle_deg: float = 6.0) -> 
 
 
 # --------------------------------------------------------------------------
-# Paint filter
+# Paint mask (the original REU network input) and paint filter (ours)
 # --------------------------------------------------------------------------
+
+def paint_mask(gray: np.ndarray, threshold: int, dilate_px: int, blur_px: int = PAINT_MASK_BLUR_PX) -> np.ndarray:
+    """The network input of the original REU DeepLSD node: bright paint only (``paint_mask_threshold``).
+
+    The original dilated the frame (a 5x5 square), kept the pixels brighter than 170 (``cv2.threshold``,
+    binary) and smoothed the mask with a 5x5 Gaussian before inference, so the network sees white blobs on
+    black and dark structures (tar seams, cracks, shadow edges) cannot give lines.  A grey dilation followed
+    by a threshold equals the threshold followed by a binary dilation (a pixel of the dilated frame is
+    brighter than the threshold where any pixel of its window is), which is what is computed here.  Unlike
+    :func:`paint_image` (ours, on the segments), the test is global: paint in shadow below the threshold is
+    lost, sunlit road above it is kept.
+
+    Args:
+        gray: ``(H, W) uint8`` detector input.
+        threshold: grey level; pixels strictly brighter are paint (as ``cv2.THRESH_BINARY``).
+        dilate_px: side of the square dilation (px, 1 = none).
+        blur_px: side of the Gaussian smoothing (px, odd; 1 = none).
+
+    Returns:
+        ``(H, W) uint8``: 255 on (dilated) paint, 0 elsewhere, smoothed at the edges.
+    """
+    mask = cv2.threshold(gray, int(threshold), 255, cv2.THRESH_BINARY)[1]
+    k = max(1, int(dilate_px))
+    if k > 1:
+        mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_RECT, (k, k)))
+    b = max(1, int(blur_px))
+    if b > 1:
+        mask = cv2.GaussianBlur(mask, (b | 1, b | 1), 0)
+    return mask
+
 
 def paint_image(gray: np.ndarray, window_px: int, reach_px: int = 0) -> np.ndarray:
     """How much brighter than the road around it each pixel is (intensity units).
@@ -620,8 +661,11 @@ class DeepLsdDetector(LaneDetector):
         if cfg.num_threads > 0 and torch.get_num_threads() != cfg.num_threads:
             torch.set_num_threads(int(cfg.num_threads))
         w, h = net_size(gray.shape, cfg.input_scale)
-        small = gray if (w, h) == (gray.shape[1], gray.shape[0]) else cv2.resize(gray, (w, h),
-                                                                                   interpolation=cv2.INTER_AREA)
+        # The original REU input (bright paint only) or the grey ROI's texture (ours, the bundled model's training).
+        src = gray if cfg.paint_mask_threshold <= 0 else paint_mask(gray, cfg.paint_mask_threshold,
+                                                                   cfg.paint_mask_dilate_px)
+        small = src if (w, h) == (src.shape[1], src.shape[0]) else cv2.resize(src, (w, h),
+                                                                                interpolation=cv2.INTER_AREA)
         x = torch.from_numpy(np.ascontiguousarray(small, dtype=np.float32) / np.float32(255.0))[None, None]
         if cfg.flip_average:
             x = torch.cat([x, torch.flip(x, dims=[3])], dim=0)
@@ -707,8 +751,14 @@ class DeepLsdDetector(LaneDetector):
         pts = np.zeros((0, 2), np.float32)
         labels = np.zeros(0, np.int64)
         chosen = []  # type: List[np.ndarray]
+        if len(segs) and cfg.extension_factor > 1.0:
+            segs = common.extend_segments(segs, cfg.extension_factor, float("inf"))
         if len(segs):
             pts, seg_idx = common.sample_segments(segs, cfg.point_step_px)
+            if cfg.extension_factor > 1.0:
+                # Extension reaches past the border (as the DBSCAN detector's segment points, these are dropped).
+                inside = (pts[:, 0] >= 0) & (pts[:, 0] <= w - 1) & (pts[:, 1] >= 0) & (pts[:, 1] <= h - 1)
+                pts, seg_idx = pts[inside], seg_idx[inside]
             if len(pts) > cfg.max_points:
                 keep = np.linspace(0, len(pts) - 1, cfg.max_points).round().astype(np.int64)
                 pts, seg_idx = pts[keep], seg_idx[keep]

@@ -6,8 +6,9 @@ as in the paper).  The same core modules the nodes wrap are chained here: simula
 DBW interface.  Each frame's estimate reaches the controller only after the frame's processing time
 (measured on this machine, or a fixed ``latency_ms``), and frames that arrive while the detector is still busy
 are dropped (the nodes take the newest frame only), so a slow detector steers late and less often exactly as it
-would on the car; the controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane departure (any
-wheel over a lane boundary), a stop, or the time limit, judged by the same
+would on the car; so are the frames that come too soon for an asynchronous detector's ``inference_rate_hz``
+cap (on simulation time).  The controller's 50 Hz heartbeat runs in between.  An attempt ends at a lane
+departure (any wheel over a lane boundary), a stop, or the time limit, judged by the same
 :class:`~lane_following.evaluation.attempt.AttemptJudge` as a ROS-mode trial; ``attempts`` retries with a new
 start point and seed, and the number needed is the paper's Table I entry.
 
@@ -35,6 +36,7 @@ from lane_following.evaluation.attempt import (
 from lane_following.geometry import CameraGeometry
 from lane_following.lane_model import LaneModelEstimator, guide_detector, lane_model_configs
 from lane_following.preprocess import PreprocessConfig, Preprocessor, roi_bounds
+from lane_following.ratelimit import RateLimiter
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
 
 DEFAULT_SPEED = {"outer": 2.0, "inner": 1.5}  # m/s, the paper's trial speeds
@@ -327,6 +329,8 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
     end_reason: Optional[str] = None
     next_timer = 0.0
     busy_until = 0.0  # s: the detector is processing a frame until then
+    # The asynchronous node's cap on inference starts (DeepLSD's inference_rate_hz; 0 or absent = none).
+    cap = RateLimiter(float(getattr(det.config, "inference_rate_hz", 0.0)))
     dropped = 0  # frames that came while the detector was busy
     last_progress = -1.0
     truth = sim.truth
@@ -336,9 +340,11 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
             frame = sim.render()
         else:
             frame = None
-        if frame is not None and t + 1e-9 >= busy_until:
+        if frame is not None and t + 1e-9 >= busy_until and cap.ready(t):
             # The node takes the newest frame only (queue_size=1 / the async worker): a frame that comes while
-            # the previous one is still being processed is dropped, as on the car.
+            # the previous one is still being processed (or too soon for the inference cap) is dropped, as on
+            # the car.
+            cap.start(t)
             t0 = time.perf_counter()
             # The lane model (and, with the tracker, the lane centre the controller sees), moved on by the
             # odometry since the previous frame, as the lane detector node does: with the tracker, before the

@@ -30,12 +30,16 @@ Synchronous detectors run in the subscriber callback (queue_size=1: always the n
 re-processed old one).  Asynchronous detectors (class attribute ASYNC, e.g. deeplsd at ~0.1 s a frame)
 run in one worker thread on the newest frame only, while a timer publishes the latest result at the
 config's ``publish_rate_hz`` with its age, marked stale once older than ``stale_s`` so the controller
-stops (paper section VI-5: the DBW heartbeat must not wait for the network).
+stops (paper section VI-5: the DBW heartbeat must not wait for the network).  The config's
+``inference_rate_hz`` (0 = none) caps how many inferences the worker starts a second, on wall time (the
+original REU node: 5 Hz inference, 60 Hz re-publishing); the frame is taken when the cap allows, so it is
+still the newest, and the callbacks never wait for the worker.
 """
 from __future__ import annotations
 
 import importlib
 import threading
+import time
 from typing import Any, Optional, Tuple
 
 import rospy
@@ -51,6 +55,7 @@ from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstim
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.msg import UlcCmd
+from lane_following.ratelimit import RateLimiter
 from lane_following.ros.common import (
     ReconfigureBridge,
     freeze_gc,
@@ -64,6 +69,8 @@ from lane_following.ros.common import (
 from lane_following.ros.lane_msgs import estimate_to_msg, model_to_msg
 
 ODOM_TIMEOUT = 0.5  # s: without odom for this long the tracker moves by the commanded speed
+
+MAX_CAP_WAIT_S = 0.1  # s: the async worker re-checks the inference_rate_hz cap at least this often while it waits
 
 CV_THREADS = 1  # Hough, contours and dilation on the 640x264 mask: under 1 ms on one core; see set_cv_threads
 
@@ -96,6 +103,7 @@ class LaneDetectorNode:
         self._newest: Optional[Tuple[Any, Any]] = None  # (header, gray) waiting for the async worker
         self._latest: Optional[Tuple[Any, LaneEstimate, Optional[LaneModel]]] = None  # (header, est, model)
         self._wake = threading.Event()
+        self._inference_cap = RateLimiter()  # the async worker's inference_rate_hz (worker thread only)
         self._motion_subs: Tuple[Any, ...] = ()  # odom, ulc_cmd, cmd_vel: only while the tracker is on
         cfg_module = importlib.import_module("lane_following.cfg.%sConfig" % cls.Config.CFG)
         self.bridge = ReconfigureBridge(cfg_module, [cls.Config], self._on_config,
@@ -275,11 +283,21 @@ class LaneDetectorNode:
         while not rospy.is_shutdown():
             if not self._wake.wait(timeout=0.5):
                 continue
+            with self._lock:
+                rate = float(getattr(self.detector.config, "inference_rate_hz", 0.0))
+            self._inference_cap.rate_hz = rate
+            delay = self._inference_cap.wait_s(time.monotonic())
+            if delay > 0.0:
+                # Too soon after the last start: wait (short steps, so shutdown and a raised cap are seen) and
+                # take whatever frame is newest then; the frame callback keeps replacing it meanwhile.
+                time.sleep(min(delay, MAX_CAP_WAIT_S))
+                continue
             self._wake.clear()
             with self._lock:
                 job, self._newest = self._newest, None
             if job is None:
                 continue
+            self._inference_cap.start(time.monotonic())
             try:
                 result = self._run(job[0], job[1])
             except Exception as exc:  # noqa: BLE001 - the worker must survive any one frame
