@@ -10,7 +10,7 @@ import pytest
 from lane_following.control.controller import VehicleControllerConfig
 from lane_following.detectors import ALGORITHMS
 from lane_following.preprocess import PreprocessConfig
-from lane_following.presets import PresetError, load_preset, preset_path, section_class
+from lane_following.presets import PresetError, load_preset, preset_path, section_class, section_config
 
 W = 640  # px, the ACTor camera width the original's pixel values refer to
 
@@ -53,7 +53,9 @@ ORIGINAL = {
     "deeplsd": {
         "preprocessor": {"crop_top_frac": 0.55},
         "lane_detector": {"min_abs_slope": 0.3, "min_length_px": 10.0, "eps_px": 100.0, "min_samples": 2,
-                          "offset_top_frac": 100.0 / W, "offset_bottom_frac": 100.0 / W, "publish_rate_hz": 60.0},
+                          "offset_top_frac": 100.0 / W, "offset_bottom_frac": 100.0 / W, "publish_rate_hz": 60.0,
+                          "paint_mask_threshold": 170, "paint_mask_dilate_px": 5, "paint_contrast": 0.0,
+                          "extension_factor": 2.0, "inference_rate_hz": 5.0},
     },
 }
 
@@ -162,3 +164,23 @@ def test_the_easy_birdseye_squeeze_is_the_originals() -> None:
     half = W / 2.0
     want = [[0.2 * half, 0.0], [W - 0.2 * half, 0.0], [W - 0.8 * half, rows], [0.8 * half, rows]]
     assert np.abs(got - np.array(want)).max() <= 1.0 + 1e-6, got
+
+
+def test_deeplsd_reu_options_are_off_in_our_presets() -> None:
+    from lane_following.detectors.deeplsd import DeepLsdConfig
+
+    assert (DeepLsdConfig().paint_mask_threshold, DeepLsdConfig().extension_factor,
+            DeepLsdConfig().inference_rate_hz) == (0, 1.0, 0.0)
+    for setting in ("course", "highway", "beyond"):
+        cfg = section_config(load_preset("deeplsd", setting), "lane_detector", "deeplsd")
+        assert (cfg.paint_mask_threshold, cfg.extension_factor, cfg.inference_rate_hz) == (0, 1.0, 0.0), setting
+
+
+def test_deeplsd_reu_controller_waits_for_the_5_hz_estimates() -> None:
+    # At 5 Hz inference an estimate is 0.2 s plus the inference old when the next one comes: the controller's
+    # stale_timeout (0.15 s by default) would stop the car between every two estimates.
+    preset = load_preset("deeplsd", "reu")
+    det = section_class("lane_detector", "deeplsd").from_mapping(preset["lane_detector"], strict=True)
+    ctrl = VehicleControllerConfig.from_mapping(preset["vehicle_controller"], strict=True)
+    assert ctrl.stale_timeout >= 1.0 / det.inference_rate_hz + 0.25
+    assert VehicleControllerConfig().stale_timeout < 1.0 / det.inference_rate_hz

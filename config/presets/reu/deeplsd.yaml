@@ -2,17 +2,23 @@
 # with its original name; the course camera, 640x480; DeepLSD reads the grey ROI, so of the preprocessor only
 # the crop applies). `lanefollow trial --preset reu`,
 # `roslaunch lane_following follow_lane_one_car.launch lane_detector:=deeplsd` (preset:=reu).
-# Not reproduced: threshold 170 + dilated mask (paint_contrast is ours), extension 2, 5 Hz inference.
+# The original's extension factor 2 is read as this package's extension_factor (the length multiple about the
+# midpoint, as the reu lsrl preset's 1.5).
 preprocessor:
   crop_top_frac: 0.55  # crop top 55 % (the launch yamls)
 lane_detector:
+  paint_mask_threshold: 170  # threshold 170: the network sees the mask of pixels brighter than 170
+  paint_mask_dilate_px: 5  # pin: the dilated mask (5x5 dilation)
+  paint_contrast: 0.0  # off: ours (the original's paint test is the input mask above)
   cut_spacing_px: 22  # 10 horizontal cut lines over the 216-row ROI
   min_abs_slope: 0.3  # pin: slope > 0.3
   min_length_px: 10.0  # length > 10
+  extension_factor: 2.0  # extension 2
   eps_px: 100.0  # DBSCAN eps 100
   min_samples: 2  # DBSCAN min 2
   offset_top_frac: 0.15625  # +-100 px one-line offset at 640 px width
   offset_bottom_frac: 0.15625  # +-100 px one-line offset
+  inference_rate_hz: 5.0  # 5 Hz inference
   publish_rate_hz: 60.0  # 60 Hz republish
 vehicle_controller:
   speed: 1.0  # pin: speed 1.0 (0-5)
@@ -21,3 +27,4 @@ vehicle_controller:
   twist_multiplier: 1.0  # pin: twist_multiplier 1.0 (0-2)
   accel_limit: 0.0  # UlcCmd linear_accel 0 = the ULC's default
   decel_limit: 0.0  # UlcCmd linear_decel 0 = the ULC's default
+  stale_timeout: 0.5  # none in the original: at 5 Hz inference an estimate is up to 0.2 s + inference old
