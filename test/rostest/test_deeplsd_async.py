@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """rostest: the asynchronous DeepLSD lane_detector keeps publishing at its fixed rate while inference is slow,
-and marks the estimate stale once the frames stop (so the controller stops).
+starts at most inference_rate_hz inferences a second, and marks the estimate stale once the frames stop (so
+the controller stops).
 
 The test feeds lane/roi_gray itself: grayscale ROIs of synthetic road frames (our own generator) at 5 Hz,
-far slower than the 30 Hz publish rate, then stops.
+far slower than the 30 Hz publish rate and faster than the .test's 2 Hz inference cap, then stops.
 """
 import sys
 import time
@@ -33,9 +34,10 @@ class TestDeepLsdAsync(unittest.TestCase):
         def mine():
             return [m for m in out.snapshot() if m.header.stamp in stamps]
 
-        # Frames at 5 Hz until 60 estimates of them came back (the first inference on a loaded machine is slow).
-        deadline = time.monotonic() + 90.0
-        while len(mine()) < 60 and time.monotonic() < deadline:
+        # Frames at 5 Hz until 60 estimates of 3 of them came back (the first inference on a loaded machine is slow).
+        t_first = time.monotonic()
+        deadline = t_first + 90.0
+        while (len(mine()) < 60 or len({m.header.stamp for m in mine()}) < 3) and time.monotonic() < deadline:
             m = image_msg(gray, "mono8")
             m.header.stamp = rospy.Time.now()
             stamps.add(m.header.stamp)
@@ -46,7 +48,12 @@ class TestDeepLsdAsync(unittest.TestCase):
         self.assertGreaterEqual(len(msgs), 60, "estimates of the test's frames")
         self.assertTrue(any(m.status == LaneCenter.TWO_LINES for m in msgs))
         # 30 Hz of estimates for 5 Hz of frames: each estimate is re-published until the next one is ready.
-        self.assertGreaterEqual(len(msgs), 2 * len({m.header.stamp for m in msgs}), "re-published at its rate")
+        inferred = len({m.header.stamp for m in msgs})
+        self.assertGreaterEqual(inferred, 3, "estimates of several frames")
+        self.assertGreaterEqual(len(msgs), 2 * inferred, "re-published at its rate")
+        # The cap: inferences start at least 0.5 s apart, all after the first frame was sent (a loaded machine
+        # only makes them fewer; without the cap the worker takes about every 5 Hz frame).
+        self.assertLessEqual(inferred, int(2.0 * (t_stop - t_first)) + 1, "at most inference_rate_hz")
         self.assertTrue(any(not m.stale for m in msgs), "fresh estimates are not marked stale")
         after = out.wait_for(1, timeout=30, pred=lambda m: m.stale)  # frames stopped: stale_s passes
         self.assertTrue(after, "an old estimate is marked stale")
