@@ -451,20 +451,24 @@ def test_course_frames_seams_and_dashes_are_not_lane_lines(detector) -> None:
     course = make_course("lot_h_replica", seed=0)
     camera, pre = CameraModel(), Preprocessor()
     plain = DeepLsdDetector(DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0))
-    errors, plain_errors = [], []
+    # The original REU node's remedy: the network sees only the pixels brighter than 170 (dilated).
+    masked = DeepLsdDetector(DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0, paint_mask_threshold=170))
+    errors, plain_errors, masked_errors = [], [], []
     for lane, s in COURSE_FRAMES:
         sim = Simulator(course, lane)
         sim.reset(s)
         frame = sim.render()
         gray = pre.crop_gray(frame)
         top = frame.shape[0] - gray.shape[0]
-        for det, out in ((detector, errors), (plain, plain_errors)):
+        for det, out in ((detector, errors), (plain, plain_errors), (masked, masked_errors)):
             est = det.detect(gray).estimate
             assert est.has_center, (lane, s)
             out.append(est.cx - _true_centre_x(camera, sim.state.pose, sim.lane, s, est.cy + top))
     assert np.max(np.abs(errors)) < 35.0, np.round(errors)
     # The same frames with the paper's plain logic: these frames do exercise the failure.
     assert np.median(np.abs(plain_errors)) > 100.0, np.round(plain_errors)
+    # The mask keeps the seams out (the inner lane at 30 m still takes a second dash: measured 15 px median).
+    assert np.median(np.abs(masked_errors)) < 30.0, np.round(masked_errors)
 
 
 @pytest.mark.parametrize("value", [0, 128, 255])
