@@ -564,6 +564,54 @@ def test_extension_past_the_border_is_dropped() -> None:
     assert max(ys) <= 119.0 and min(ys) < 30.0  # extended up 20 rows, but not below the image's last row
 
 
+def test_per_end_extension_lengthens_each_end_by_the_factor() -> None:
+    # One 20-row segment (rows 50..70): total 2 = 10 rows more at each end; per_end 2 (the original REU node) =
+    # 40 rows more at each end (100 rows in all, clipped by neither border), 2.5 times the total-2 span.
+    fields = _dash_fields(((70.0, 50.0),), shape=(160, 200))
+    plain = DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0, cut_spacing_px=0, extension_factor=2.0)
+    assert (plain.extension_mode, plain.extension_total()) == ("total", 2.0)
+    per_end = plain.replace(extension_mode="per_end")
+    assert per_end.extension_total() == 5.0
+    spans = []
+    for cfg in (plain, per_end):
+        est, _ = DeepLsdDetector(cfg).lane_from_fields(fields)
+        assert est.status == LaneStatus.ONE_LINE
+        spans.append(sorted((est.lines[0][1], est.lines[0][3])))
+    (t0, t1), (p0, p1) = spans
+    assert abs(t0 - 40.0) < 4.0 and abs(t1 - 80.0) < 4.0, spans  # about 2 x 20 rows
+    assert abs((p1 - p0) / (t1 - t0) - 2.5) < 0.05, spans  # 5 x the length where total 2 gives 2 x
+    assert abs((p0 + p1) - (t0 + t1)) < 1.0, spans  # both about the segment's midpoint
+    with pytest.raises(ConfigError, match="extension_mode"):
+        DeepLsdConfig(extension_mode="both")
+
+
+def _one_line_fields(x_top: float, x_bottom: float, shape=(216, 640)) -> LineFields:
+    """Exact fields of one line from ``(x_top, 20)`` to ``(x_bottom, 200)`` of a 640-px-wide input."""
+    df, ll = line_fields([np.array([[x_top, 20.0], [x_bottom, 200.0]])], shape, 5.0)
+    return LineFields(df, ll, shape)
+
+
+@pytest.mark.parametrize("x_top, x_bottom, side", [(400.0, 560.0, -1.0), (600.0, 620.0, -1.0),
+                                                   (240.0, 80.0, 1.0), (100.0, 60.0, 1.0)])
+def test_one_line_target_image_centre_is_the_original_rule(x_top, x_bottom, side) -> None:
+    # 640 px wide, offset 100 px (the reu preset's fractions): ours puts the target 100 px from the line's
+    # centroid toward the lane; the original REU node at the image centre 320 +- 100 px, away from the line's
+    # side, at the middle row, wherever the line is.
+    fields = _one_line_fields(x_top, x_bottom)
+    cfg = DeepLsdConfig(paint_contrast=0.0, same_line_px=0.0, cut_spacing_px=0,
+                        offset_top_frac=100.0 / 640, offset_bottom_frac=100.0 / 640)
+    assert cfg.one_line_target == "line_offset"  # ours by default
+    ours, _ = DeepLsdDetector(cfg).lane_from_fields(fields)
+    orig, _ = DeepLsdDetector(cfg.replace(one_line_target="image_centre")).lane_from_fields(fields)
+    assert ours.status == orig.status == LaneStatus.ONE_LINE
+    line_x = 0.5 * (x_top + x_bottom)  # the centroid of points spread evenly along the line
+    assert abs(ours.cx - (line_x + side * 100.0)) < 3.0, ours
+    assert abs(ours.cy - 110.0) < 3.0, ours
+    assert (orig.cx, orig.cy) == (320.0 + side * 100.0, 108.0), orig
+    with pytest.raises(ConfigError, match="one_line_target"):
+        DeepLsdConfig(one_line_target="centre")
+
+
 def test_every_cfg_bound_runs() -> None:
     fr = synth.render_road(synth.RoadScene(width=160, height=120, focal_px=110.0, seed=4))
     gray = cv2.cvtColor(fr.image[54:], cv2.COLOR_BGR2GRAY)

@@ -55,7 +55,8 @@ ORIGINAL = {
         "lane_detector": {"min_abs_slope": 0.3, "min_length_px": 10.0, "eps_px": 100.0, "min_samples": 2,
                           "offset_top_frac": 100.0 / W, "offset_bottom_frac": 100.0 / W, "publish_rate_hz": 60.0,
                           "paint_mask_threshold": 170, "paint_mask_dilate_px": 5, "paint_contrast": 0.0,
-                          "extension_factor": 2.0, "inference_rate_hz": 5.0},
+                          "extension_factor": 2.0, "extension_mode": "per_end", "inference_rate_hz": 5.0,
+                          "one_line_target": "image_centre"},
     },
 }
 
@@ -169,11 +170,18 @@ def test_the_easy_birdseye_squeeze_is_the_originals() -> None:
 def test_deeplsd_reu_options_are_off_in_our_presets() -> None:
     from lane_following.detectors.deeplsd import DeepLsdConfig
 
-    assert (DeepLsdConfig().paint_mask_threshold, DeepLsdConfig().extension_factor,
-            DeepLsdConfig().inference_rate_hz) == (0, 1.0, 0.0)
+    def reu_options(cfg):
+        return (cfg.paint_mask_threshold, cfg.extension_factor, cfg.extension_mode, cfg.inference_rate_hz,
+                cfg.one_line_target)
+
+    ours = (0, 1.0, "total", 0.0, "line_offset")
+    assert reu_options(DeepLsdConfig()) == ours
     for setting in ("course", "highway", "beyond"):
         cfg = section_config(load_preset("deeplsd", setting), "lane_detector", "deeplsd")
-        assert (cfg.paint_mask_threshold, cfg.extension_factor, cfg.inference_rate_hz) == (0, 1.0, 0.0), setting
+        assert reu_options(cfg) == ours, setting
+    reu = section_config(load_preset("deeplsd", "reu"), "lane_detector", "deeplsd")
+    assert reu_options(reu) == (170, 2.0, "per_end", 5.0, "image_centre")
+    assert reu.extension_total() == 5.0  # the original's extension 2: each end by 2 lengths
 
 
 def test_deeplsd_reu_controller_waits_for_the_5_hz_estimates() -> None:

@@ -2,8 +2,9 @@
 # with its original name; the course camera, 640x480; DeepLSD reads the grey ROI, so of the preprocessor only
 # the crop applies). `lanefollow trial --preset reu`,
 # `roslaunch lane_following follow_lane_one_car.launch lane_detector:=deeplsd` (preset:=reu).
-# The original's extension factor 2 is read as this package's extension_factor (the length multiple about the
-# midpoint, as the reu lsrl preset's 1.5).
+# The original's extension 2 lengthened each end of a segment by 2 times its length (5 times as long in all):
+# extension_mode per_end. With one line seen it aimed at the image centre +- 100 px on the side away from the
+# line, at the middle row, wherever the line was: one_line_target image_centre.
 preprocessor:
   crop_top_frac: 0.55  # crop top 55 % (the launch yamls)
 lane_detector:
@@ -14,10 +15,12 @@ lane_detector:
   min_abs_slope: 0.3  # pin: slope > 0.3
   min_length_px: 10.0  # length > 10
   extension_factor: 2.0  # extension 2
+  extension_mode: per_end  # extend(): each end by factor x the segment (x1 - factor dx, x2 + factor dx)
   eps_px: 100.0  # DBSCAN eps 100
   min_samples: 2  # DBSCAN min 2
   offset_top_frac: 0.15625  # +-100 px one-line offset at 640 px width
   offset_bottom_frac: 0.15625  # +-100 px one-line offset
+  one_line_target: image_centre  # one line: desired x = cols // 2 +- 100 away from the line, y = rows // 2
   inference_rate_hz: 5.0  # 5 Hz inference
   publish_rate_hz: 60.0  # 60 Hz republish
 vehicle_controller:

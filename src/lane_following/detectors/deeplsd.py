@@ -20,8 +20,8 @@ Pipeline per frame:
    filter (:func:`paint_filter`: DeepLSD finds dark lines too, and the course's
    tar seams, cracks and shadow edges outnumber its lane lines; only segments
    brighter than the road around them are kept), optionally the segments
-   lengthened about their midpoints (``extension_factor``, the original's
-   extension), points sampled along the segments, DBSCAN, the two lines
+   lengthened (``extension_factor``: about their midpoints, or by the
+   original's per-end rule, ``extension_mode``), points sampled along the segments, DBSCAN, the two lines
    reaching nearest the bottom of the image (the vehicle), where the clusters that continue a line already chosen (the
    dashes of a centre line, a line broken by the cut lines or the image
    border) are joined to it rather than taken for the other line
@@ -29,7 +29,9 @@ Pipeline per frame:
    of their centroids, or, by default, of their least-squares lines at the
    mean centroid row: ``centre_mode``, as the DBSCAN detector); one line: its
    centroid plus the static perspective offset towards the lane (as the
-   DBSCAN and Largest Contour detectors, sections VI-1 and VI-4).
+   DBSCAN and Largest Contour detectors, sections VI-1 and VI-4), or, as the
+   original REU node, the image centre plus the offset away from the line
+   (``one_line_target``).
    ``paint_contrast = 0`` and ``same_line_px = 0`` give the paper's plain
    logic, which on the simulated Lot H course takes seams and second dashes
    for lane lines (median lane-centre error ~80 px on centred frames, and a
@@ -105,6 +107,14 @@ MIN_NET_SIDE_PX = 8  # three 2x poolings need at least this many pixels per side
 #: "common_row" = each cluster's least-squares line x(y) at the mean centroid row, averaged (the centroids of
 #: a dashed and a solid line sit at different rows, which biases the literal mean).
 CENTRE_MODES = ("centroid", "common_row")
+#: One line seen: "line_offset" = its centroid plus the offset towards the lane (sections VI-1, VI-4: ours);
+#: "image_centre" = the image centre plus the offset, on the side away from the line, at the middle row (the
+#: original REU node: 320 +- 100 px at 640 px width, whatever the line's position).
+ONE_LINE_TARGETS = ("line_offset", "image_centre")
+#: How ``extension_factor`` lengthens a segment: "total" = to that multiple of its length about its midpoint
+#: (as the DBSCAN and LSRL detectors); "per_end" = each end by that multiple of its length, a total of
+#: 1 + 2 x extension_factor (the original REU DeepLSD node's rule).
+EXTENSION_MODES = ("total", "per_end")
 #: The original REU node smoothed its paint mask with a 5x5 Gaussian before inference (``paint_mask``).
 PAINT_MASK_BLUR_PX = 5
 SIDE_SLOPE = common.SIDE_SLOPE  # |dx/dy| above which a single line's lean (not its position) tells which side it is
@@ -136,6 +146,7 @@ class DeepLsdConfig(ConfigBase):
     paint_contrast: float = cfg_field(30.0, 0.0, 255.0)
     paint_window_px: int = cfg_field(31, 3, 255)
     extension_factor: float = cfg_field(1.0, 1.0, 5.0)
+    extension_mode: str = cfg_field("total")
     point_step_px: float = cfg_field(4.0, 0.5, 100.0)
     max_points: int = cfg_field(2000, 10, 20000)
     eps_px: float = cfg_field(25.0, 1.0, 1000.0)
@@ -145,6 +156,7 @@ class DeepLsdConfig(ConfigBase):
     centre_mode: str = cfg_field("common_row")
     offset_top_frac: float = cfg_field(0.28, 0.0, 1.0)
     offset_bottom_frac: float = cfg_field(0.53, 0.0, 1.0)
+    one_line_target: str = cfg_field("line_offset")
     # asynchronous node (paper section VI-5: inference must not hold up the DBW heartbeat)
     publish_rate_hz: float = cfg_field(30.0, 1.0, 200.0)
     inference_rate_hz: float = cfg_field(0.0, 0.0, 200.0)
@@ -153,11 +165,23 @@ class DeepLsdConfig(ConfigBase):
     def check(self) -> None:
         if self.centre_mode not in CENTRE_MODES:
             raise ConfigError("DeepLsdConfig.centre_mode must be one of %s, got %r" % (CENTRE_MODES, self.centre_mode))
+        if self.one_line_target not in ONE_LINE_TARGETS:
+            raise ConfigError("DeepLsdConfig.one_line_target must be one of %s, got %r"
+                              % (ONE_LINE_TARGETS, self.one_line_target))
+        if self.extension_mode not in EXTENSION_MODES:
+            raise ConfigError("DeepLsdConfig.extension_mode must be one of %s, got %r"
+                              % (EXTENSION_MODES, self.extension_mode))
         if self.mask_enable:
             parse_polygon(self.mask_polygon)  # raises ConfigError with the reason
 
     def polygon(self) -> np.ndarray:
         return parse_polygon(self.mask_polygon)
+
+    def extension_total(self) -> float:
+        """The multiple of its length a kept segment is lengthened to (1 = no extension; ``extension_mode``)."""
+        if self.extension_mode == "per_end":
+            return 1.0 + 2.0 * self.extension_factor
+        return self.extension_factor
 
 
 def parse_polygon(text: str) -> np.ndarray:
@@ -751,11 +775,12 @@ class DeepLsdDetector(LaneDetector):
         pts = np.zeros((0, 2), np.float32)
         labels = np.zeros(0, np.int64)
         chosen = []  # type: List[np.ndarray]
-        if len(segs) and cfg.extension_factor > 1.0:
-            segs = common.extend_segments(segs, cfg.extension_factor, float("inf"))
+        extension = cfg.extension_total()
+        if len(segs) and extension > 1.0:
+            segs = common.extend_segments(segs, extension, float("inf"))
         if len(segs):
             pts, seg_idx = common.sample_segments(segs, cfg.point_step_px)
-            if cfg.extension_factor > 1.0:
+            if extension > 1.0:
                 # Extension reaches past the border (as the DBSCAN detector's segment points, these are dropped).
                 inside = (pts[:, 0] >= 0) & (pts[:, 0] <= w - 1) & (pts[:, 1] >= 0) & (pts[:, 1] <= h - 1)
                 pts, seg_idx = pts[inside], seg_idx[inside]
@@ -786,6 +811,13 @@ class DeepLsdDetector(LaneDetector):
                 cx = float(np.mean([m * cy + b for m, b in fits]))  # type: ignore[misc]
             return common.make_estimate(LaneStatus.TWO_LINES, cx, cy, ref, lines)
         x, y = float(cents[0, 0]), float(cents[0, 1])
+        if cfg.one_line_target == "image_centre":
+            # The original REU node: the middle row, the offset from the image centre away from the line's side
+            # (its centroid left or right of the centre), wherever the line is.
+            ty = float(h // 2)
+            off = common.lane_offset_px(ty, h, w, cfg.offset_top_frac, cfg.offset_bottom_frac)
+            tx = w / 2.0 - off if x >= w / 2.0 else w / 2.0 + off
+            return common.make_estimate(LaneStatus.ONE_LINE, tx, ty, ref, lines)
         fit = fits[0]
         # In perspective a right line leans right toward the bottom (dx/dy > 0), a left line left.
         is_right = fit[0] > 0 if fit is not None and abs(fit[0]) > SIDE_SLOPE else x > (w - 1) / 2.0
