@@ -326,3 +326,20 @@ def test_a_guide_along_a_tight_curve_uses_its_first_pass_through_the_grid() -> N
     est = det.detect(F.lane_mask(scene)).estimate
     assert (det.last_guide, det.last_search) == ("tracker", "guided")
     assert est.status == LaneStatus.TWO_LINES and centre_error(est, scene) < TOL_PX
+
+
+def test_a_line_cut_by_the_image_border_is_used_when_nothing_else_is_seen() -> None:
+    """The only line runs out of the image's side (a tight curve does this): its border-cut runs are dropped
+    from the normal search (they pull a fit inward), so without ``border_fallback`` the frame is NO_LINES; with
+    it (the default) the line is found, slightly inward, and the centre is within a few pixels."""
+    scene = F.LaneScene(lateral_m=1.4, heading_rad=0.15, right="none", left="solid")
+    mask = F.lane_mask(scene)
+    assert detector(border_fallback=False).detect(mask).estimate.status == LaneStatus.NO_LINES
+    det = detector()
+    est = det.detect(mask).estimate
+    assert est.status == LaneStatus.ONE_LINE and det.last_search == "border"
+    assert centre_error(est, scene) < 3.0 * BORDER_TOL_PX
+    # a frame with a line inside the image never takes the fallback
+    det.reset()
+    det.detect(F.lane_mask(F.LaneScene(left="solid")))
+    assert det.last_search == "full"

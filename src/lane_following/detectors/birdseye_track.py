@@ -101,6 +101,7 @@ class BirdseyeTrackConfig(ConfigBase):
     width_adapt: float = cfg_field(0.05, 0.0, 1.0)
     lookahead_frac: float = cfg_field(0.5, 0.0, 1.0)
     segments_per_line: int = cfg_field(4, 1, 8)
+    border_fallback: bool = cfg_field(True)
 
     # Combinations: a tolerance or a window of half the lane width or more would let one window take both lines;
     # they are clamped where used (_MAX_WIDTH_SHARE of the lane width), so that every value the cfg allows runs.
@@ -267,7 +268,7 @@ class BirdseyeTrackDetector(LaneDetector):
         self._tracker_guide = None  # type: Optional[Tuple[np.ndarray, np.ndarray]]
         self._missed = [0, 0]
         self._width = float(self.config.lane_width_m)
-        self.last_search = "none"  # "guided" | "full" | "none": how the last frame's lines were found
+        self.last_search = "none"  # "guided" | "full" | "border" | "none": how the last frame's lines were found
         self.last_guide = "none"  # "tracker" | "own" | "none": what guided the last frame's search
 
     def configure(self, config: ConfigBase) -> None:
@@ -438,6 +439,7 @@ class BirdseyeTrackDetector(LaneDetector):
         paint = bev >= cfg.paint_level
         if grid.empty:
             paint[...] = False
+        all_paint = paint
         if grid.border is not None:
             paint = _drop_border_runs(paint, grid.border)
         ri, ci = np.nonzero(paint)
@@ -462,6 +464,12 @@ class BirdseyeTrackDetector(LaneDetector):
         if found[LEFT] is None and found[RIGHT] is None:
             found = self._full_search(pt, py, ri, grid, windows)
             search = "full" if (found[LEFT] or found[RIGHT]) else "none"
+        if found[LEFT] is None and found[RIGHT] is None and cfg.border_fallback and paint is not all_paint:
+            # Nothing without the paint cut by the image's side border (a tight curve takes the only line there):
+            # a line fitted to cut paint lies a little inward, which is better than no line at all.
+            ri, ci = np.nonzero(all_paint)
+            found = self._full_search(grid.x_of_row[ri] - grid.x_ref, grid.y_of_col[ci], ri, grid, windows)
+            search = "border" if (found[LEFT] or found[RIGHT]) else "none"
         found = self._check_width(self._parallel(found, grid), grid)
         self.last_search = search
         est, lines = self._estimate(found, grid, image)
