@@ -533,6 +533,15 @@ class LaneModelEstimator:
         self.tracker.predict(distance_m, yaw_change_rad)
         return self.tracker.prediction()
 
+    def prepare(self, detector: Any, distance_m: float, yaw_change_rad: float) -> Tuple[float, float]:
+        """Before the detector runs, once per frame: with the tracker, move it by the motion and hand a guided
+        detector the prediction (:func:`guide_detector`); returns the motion left for :meth:`process`
+        ((0, 0) then; the motion itself without the tracker).  The lane detector node and the trial share it."""
+        if not self.config.tracker:
+            return distance_m, yaw_change_rad
+        guide_detector(detector, self.predict(distance_m, yaw_change_rad))
+        return 0.0, 0.0
+
     def process(self, estimate: LaneEstimate, geometry: CameraGeometry, roi_origin: Tuple[float, float],
                 distance_m: float = 0.0, yaw_change_rad: float = 0.0) -> Tuple[LaneModel, LaneEstimate]:
         """One frame.

@@ -306,3 +306,19 @@ def test_guide_detector_hands_over_the_lines_or_none() -> None:
     assert len(det.got) == 2 and det.got[0][0, 1] == pytest.approx(1.5)
     assert not guide_detector(det, None) and det.got is None  # no prediction: the detector's own guides
     assert not guide_detector(object(), LaneModel(LaneModelStatus.PREDICTED, 0.0, 0.0, 0.0, 3.0))
+
+
+def test_prepare_guides_and_consumes_the_motion_only_with_the_tracker(course) -> None:
+    class Guided:
+        got = "never"
+
+        def set_guide(self, lines):
+            self.got = lines
+
+    lane = course.lanes["outer"]
+    on = LaneModelEstimator(LaneModelConfig(tracker=True))
+    on.process(_truth_estimate(lane, _pose(lane, 14.0, 0.2)), GEO, ROI)
+    det = Guided()
+    assert on.prepare(det, 1.0, 0.01) == (0.0, 0.0) and det.got is not None  # applied, the prediction handed over
+    off, det2 = LaneModelEstimator(LaneModelConfig(tracker=False)), Guided()
+    assert off.prepare(det2, 1.0, 0.01) == (1.0, 0.01) and det2.got == "never"  # passed on untouched

@@ -34,7 +34,7 @@ from lane_following.evaluation.attempt import (
     time_limit_s,
 )
 from lane_following.geometry import CameraGeometry
-from lane_following.lane_model import LaneModelEstimator, guide_detector, lane_model_configs
+from lane_following.lane_model import LaneModelEstimator, lane_model_configs
 from lane_following.preprocess import PreprocessConfig, Preprocessor, roi_bounds
 from lane_following.ratelimit import RateLimiter
 from lane_following.sim.world import SimulatorConfig, Simulator, make_course
@@ -353,9 +353,7 @@ def _run_attempt(setup: TrialSetup, sim: Simulator, pre: Preprocessor, det: Lane
             ds, dyaw = (0.0, 0.0) if odo is None else (
                 now_odo[0] - odo[0], (now_odo[1] - odo[1] + math.pi) % (2.0 * math.pi) - math.pi)
             odo = now_odo
-            if lane_model.config.tracker:
-                guide_detector(det, lane_model.predict(ds, dyaw))
-                ds, dyaw = 0.0, 0.0  # applied
+            ds, dyaw = lane_model.prepare(det, ds, dyaw)
             det_input = pre.crop_gray(frame) if det.INPUT == "gray" else pre.process(frame).image
             est = det.detect(det_input).estimate
             model = None

@@ -51,7 +51,7 @@ from lane_following.cfg import LaneModelConfig as LaneModelCfgType
 from lane_following.detectors import ALGORITHMS, LaneEstimate, detector_class
 from lane_following.geometry import CameraGeometry, CameraGeometryConfig, GeometryError, roi_origin
 from lane_following.imgmsg import ImageFormatError, image_to_mono8
-from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator, guide_detector
+from lane_following.lane_model import LaneModel, LaneModelConfig, LaneModelEstimator
 from lane_following.msg import LaneCenter
 from lane_following.msg import LaneModel as LaneModelMsg
 from lane_following.msg import UlcCmd
@@ -221,7 +221,7 @@ class LaneDetectorNode:
     def _lane_model(self, est: LaneEstimate, motion: Tuple[float, float],
                     want_model: bool = True) -> Tuple[Optional[LaneModel], LaneEstimate]:
         """The frame's lane model and the estimate to publish (call with the lock held); ``motion`` is
-        :meth:`_motion`'s, (0, 0) when :meth:`_guide` already moved the tracker by it.
+        :meth:`_motion`'s as left by ``LaneModelEstimator.prepare`` ((0, 0) with the tracker).
 
         Without the tracker the estimate passes unchanged, so while ``want_model`` is false (nobody
         subscribes lane/model: the paper's steering law) the model's fit (about 1 ms a frame) is skipped
@@ -232,13 +232,6 @@ class LaneDetectorNode:
         origin = roi_origin((self.geometry.width, self.geometry.height), (est.width, est.height))
         return self.lane_model.process(est, self.geometry, origin, motion[0], motion[1])
 
-    def _guide(self, motion: Tuple[float, float]) -> Tuple[float, float]:
-        """With the tracker: move it by this frame's motion now and hand a guided detector its prediction
-        (birdseye_track searches around it); returns the motion left for :meth:`_lane_model`."""
-        if not self.lane_model.config.tracker:
-            return motion
-        guide_detector(self.detector, self.lane_model.predict(motion[0], motion[1]))
-        return 0.0, 0.0
 
     def _on_image(self, msg: Image) -> None:
         try:
@@ -261,7 +254,7 @@ class LaneDetectorNode:
         try:
             with self._lock:
                 # The motion bookkeeping runs for every frame, the lane model only where it is used.
-                motion = self._guide(self._motion(stamp_to_sec(header.stamp)))
+                motion = self.lane_model.prepare(self.detector, *self._motion(stamp_to_sec(header.stamp)))
                 out = self.detector.detect(gray, debug=want_debug)
                 model, est = self._lane_model(out.estimate, motion, want_model)
         except ValueError as exc:
