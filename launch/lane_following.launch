@@ -27,6 +27,9 @@
        find('lane_following') + '/config/presets/' + preset + '/' + lane_detector + '.yaml')"/>
   <!-- preprocessor: generic | easy_birdseye | crop_only | passthrough; empty = the preset's preprocessor_mode -->
   <arg name="preprocessor" default=""/>
+  <!-- true: preprocessor + lane_detector in one process (node lane_pipeline, named lane_detector; the
+       preprocessor's cfg stays at preprocessor/): one hop and one image message less a frame -->
+  <arg name="fused" default="false"/>
   <arg name="measure_comfort" default="false"/>       <!-- comfort_metrics node + a rosbag of its topics -->
   <arg name="bag_prefix" default="$(env HOME)/lane_follow_comfort"/>  <!-- rosbag record -o prefix -->
   <arg name="gps_topic" default="$(arg dbw_namespace)/gps/fix"/>       <!-- NavSatFix (the Piksi's fix on the car) -->
@@ -70,8 +73,9 @@
     </group>
 
     <!-- required: a node that refuses to start (a bad preset value) or dies ends the whole launch, loudly. -->
-    <node pkg="lane_following" type="preprocessor" name="preprocessor" required="true"/>
-    <node pkg="lane_following" type="lane_detector" name="lane_detector" required="true">
+    <node unless="$(arg fused)" pkg="lane_following" type="preprocessor" name="preprocessor" required="true"/>
+    <node pkg="lane_following" type="$(eval 'lane_pipeline' if fused else 'lane_detector')" name="lane_detector"
+          required="true">
       <param name="algorithm" value="$(arg lane_detector)"/>
     </node>
     <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller" required="true">

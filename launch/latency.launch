@@ -12,19 +12,21 @@
   <arg name="rate" default="30.0"/>                   <!-- Hz, step-phase camera rate -->
   <arg name="output" default=""/>                     <!-- JSON result file; empty = only ~result -->
   <arg name="exit_when_done" default="true"/>         <!-- the probe is required: its end ends the launch -->
+  <arg name="fused" default="false"/>                 <!-- preprocessor + detector in one process (lane_pipeline) -->
 
   <group if="$(eval phase == 'loop')">
     <include file="$(find lane_following)/launch/lane_following.launch">
       <arg name="vehicle" value="sim"/>
       <arg name="lane_detector" value="$(arg lane_detector)"/>
       <arg name="preset" value="$(arg preset)"/>
+      <arg name="fused" value="$(arg fused)"/>
     </include>
   </group>
 
   <group if="$(eval phase == 'step')">
     <rosparam command="load" file="$(arg preset)"/>
-    <node pkg="lane_following" type="preprocessor" name="preprocessor"/>
-    <node pkg="lane_following" type="lane_detector" name="lane_detector">
+    <node unless="$(arg fused)" pkg="lane_following" type="preprocessor" name="preprocessor"/>
+    <node pkg="lane_following" type="$(eval 'lane_pipeline' if fused else 'lane_detector')" name="lane_detector">
       <param name="algorithm" value="$(arg lane_detector)"/>
     </node>
     <node pkg="lane_following" type="vehicle_controller" name="vehicle_controller">
@@ -51,7 +53,9 @@
     <param name="rate" value="$(arg rate)"/>
     <param name="output" value="$(arg output)"/>
     <param name="exit_when_done" value="$(arg exit_when_done)"/>
-    <rosparam if="$(eval phase == 'step')" param="nodes">[preprocessor, lane_detector, vehicle_controller]</rosparam>
-    <rosparam if="$(eval phase == 'loop')" param="nodes">[simulator, preprocessor, lane_detector, vehicle_controller]</rosparam>
+    <rosparam if="$(eval phase == 'step' and not fused)" param="nodes">[preprocessor, lane_detector, vehicle_controller]</rosparam>
+    <rosparam if="$(eval phase == 'step' and fused)" param="nodes">[lane_detector, vehicle_controller]</rosparam>
+    <rosparam if="$(eval phase == 'loop' and not fused)" param="nodes">[simulator, preprocessor, lane_detector, vehicle_controller]</rosparam>
+    <rosparam if="$(eval phase == 'loop' and fused)" param="nodes">[simulator, lane_detector, vehicle_controller]</rosparam>
   </node>
 </launch>

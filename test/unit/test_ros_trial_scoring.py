@@ -502,3 +502,31 @@ def test_bench_latency_cli_is_registered_and_validates() -> None:
     assert args.algorithms == ["dbscan"] and args.steps == 3 and args.json
     with pytest.raises(ValueError):
         args.func(argparse.Namespace(**dict(vars(args), steps=0)))
+
+
+def test_bench_latency_fused_rows_sum_the_nodes_they_ran() -> None:
+    from lane_following.cli.cmd_latency import FUSED, format_tables
+
+    nodes = _step(7.0, 15.0)
+    nodes["cpu_percent"] = {"preprocessor": 9.0, "lane_detector": 8.0, "vehicle_controller": 4.0}
+    fused = _step(6.0, 12.0)
+    fused["cpu_percent"] = {"lane_detector": 14.0, "vehicle_controller": 4.0}  # the preprocessor is inside
+    half = _step(6.0, 12.0)
+    half["cpu_percent"] = {"lane_detector": 8.0, "vehicle_controller": 4.0}  # two nodes, one not measured
+    text = format_tables({"dbscan": {"step": nodes}, "dbscan" + FUSED: {"step": fused}, "kmeans": {"step": half}})
+    latency_table, cpu_table = text.split("\n\n")[:2]
+    verdicts = {line.rsplit(None, 1)[0].split("  ")[0]: line.split()[-1] for line in latency_table.splitlines()[3:]}
+    assert verdicts == {"dbscan": "ok", "dbscan [fused]": "ok", "kmeans": "ok"}
+    sums = {}
+    for line in cpu_table.splitlines()[3:]:
+        label, rest = line[:15].strip(), line[15:].split()
+        sums[label] = rest[7]  # sim pre det ctrl step:pre step:det step:ctrl step:sum
+    assert sums == {"dbscan": "21.0", "dbscan [fused]": "18.0", "kmeans": "-"}
+
+
+def test_bench_latency_layout_option() -> None:
+    from lane_following.cli.main import build_parser
+
+    args = build_parser().parse_args(["bench-latency", "--layout", "both"])
+    assert args.layout == "both"
+    assert build_parser().parse_args(["bench-latency"]).layout == "nodes"

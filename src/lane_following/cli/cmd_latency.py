@@ -8,6 +8,10 @@ documents the methods):
 * ``step``: a black-box step response without stamps: the probe publishes frames with the lane centre left,
   then right, of the image centre and times until the SteeringCmd changes sign (p50 / max over ``--steps``).
 
+``--layout fused`` (or ``both``, side by side) runs the preprocessor and the detector in one process (node
+``lane_pipeline``, ``lane_following.launch fused:=true``); its rows are labelled ``ALGORITHM [fused]`` and the
+preprocessor's CPU is inside the detector's.
+
 The target for the classical detectors is step p50 <= 8 ms and max <= 20 ms.  The machine's load average is
 printed with the tables: numbers from a loaded machine are worse than the code.
 """
@@ -26,6 +30,8 @@ CLASSICAL = ("largest_contour", "lsrl", "kmeans", "dbscan")
 ALGORITHMS = CLASSICAL + ("deeplsd", "birdseye_track")
 TARGET_P50_MS = 8.0  # step response of the classical detectors
 TARGET_MAX_MS = 20.0
+FUSED = " [fused]"  # row label suffix of a fused-layout run
+LAYOUTS = {"nodes": (False,), "fused": (True,), "both": (False, True)}
 
 
 def register(sub: Any) -> None:
@@ -40,23 +46,28 @@ def register(sub: Any) -> None:
     p.add_argument("--phases", nargs="+", default=["loop", "step"], choices=["loop", "step"])
     p.add_argument("--out", default="out/latency", help="folder for the JSON results and the roslaunch logs")
     p.add_argument("--timeout", type=positive_float, default=180.0, help="s per roslaunch run before giving up")
+    p.add_argument("--layout", choices=sorted(LAYOUTS), default="nodes",
+                   help="nodes: preprocessor and detector as two nodes (default); fused: in one process "
+                        "(lane_pipeline, fused:=true); both: each algorithm both ways, side by side")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.set_defaults(func=run_bench_latency)
 
 
-def _run_phase(algorithm: str, phase: str, args: argparse.Namespace, out_dir: str) -> Dict[str, Any]:
+def _run_phase(algorithm: str, phase: str, args: argparse.Namespace, out_dir: str, fused: bool = False
+               ) -> Dict[str, Any]:
     from lane_following.evaluation.processes import ManagedProcess, free_port, master_uri, ros_environment
 
     port = free_port()
     env = ros_environment()
     env["ROS_MASTER_URI"] = master_uri(port)
-    result_path = os.path.join(out_dir, "%s_%s.json" % (algorithm, phase))
+    name = algorithm + ("_fused" if fused else "")
+    result_path = os.path.join(out_dir, "%s_%s.json" % (name, phase))
     if os.path.exists(result_path):
         os.remove(result_path)
     argv = ["roslaunch", "-p", str(port), "lane_following", "latency.launch", "phase:=" + phase,
             "lane_detector:=" + algorithm, "steps:=%d" % args.steps, "duration:=%r" % float(args.duration),
-            "output:=" + result_path]
-    proc = ManagedProcess("roslaunch", argv, env, log_path=os.path.join(out_dir, "%s_%s.log" % (algorithm, phase)))
+            "output:=" + result_path, "fused:=%s" % ("true" if fused else "false")]
+    proc = ManagedProcess("roslaunch", argv, env, log_path=os.path.join(out_dir, "%s_%s.log" % (name, phase)))
     try:
         code = proc.wait(args.timeout)
     finally:
@@ -83,7 +94,7 @@ def _verdict(algorithm: str, step: Dict[str, Any]) -> str:
     s = step.get("step_ms") or {}
     if s.get("p50") is None:
         return "-"
-    if algorithm not in CLASSICAL:
+    if algorithm.replace(FUSED, "") not in CLASSICAL:
         return "n/a"
     if step.get("missed"):
         return "no response"
@@ -108,7 +119,9 @@ def format_tables(results: Dict[str, Dict[str, Dict[str, Any]]]) -> str:
         cpu = loop.get("cpu_percent") or {}
         cpu_s = step.get("cpu_percent") or {}
         per_frame = step.get("cpu_ms_per_frame") or {}
-        total = sum(cpu_s[n] for n in nodes[1:] if n in cpu_s) if all(n in cpu_s for n in nodes[1:]) else None
+        # Fused: the preprocessor runs inside the lane_detector process (its column stays empty).
+        measured = nodes[2:] if algo.endswith(FUSED) else nodes[1:]
+        total = sum(cpu_s[n] for n in measured) if all(n in cpu_s for n in measured) else None
         cpu_rows.append([algo] + [_f(cpu.get(n), "%.0f") for n in nodes]
                         + [_f(cpu_s.get(n), "%.1f") for n in nodes[1:]] + [_f(total, "%.1f")]
                         + ["/".join(_f(per_frame.get(n), "%.2f") for n in nodes[1:]) if per_frame else "-",
@@ -136,11 +149,13 @@ def run_bench_latency(args: argparse.Namespace) -> int:
     t0 = time.time()
     results: Dict[str, Dict[str, Dict[str, Any]]] = {}
     for algo in args.algorithms:
-        results[algo] = {}
-        for phase in args.phases:
-            if not args.json:
-                print("bench-latency: %s %s ..." % (algo, phase), file=sys.stderr)
-            results[algo][phase] = _run_phase(algo, phase, args, out_dir)
+        for fused in LAYOUTS[args.layout]:
+            label = algo + (FUSED if fused else "")
+            results[label] = {}
+            for phase in args.phases:
+                if not args.json:
+                    print("bench-latency: %s %s ..." % (label, phase), file=sys.stderr)
+                results[label][phase] = _run_phase(algo, phase, args, out_dir, fused)
     load1 = os.getloadavg()
     summary: Dict[str, Any] = {"results": results, "loadavg_start": [round(v, 2) for v in load0],
                                "loadavg_end": [round(v, 2) for v in load1], "cpu_count": os.cpu_count(),

@@ -76,7 +76,14 @@ CV_THREADS = 1  # Hough, contours and dilation on the 640x264 mask: under 1 ms o
 
 
 class LaneDetectorNode:
-    def __init__(self) -> None:
+    """The lane detector's ROS side; on its own node (``main``) or inside the ``lane_pipeline`` node.
+
+    Args:
+        subscribe: True (its own node): frames come from ``lane/preprocessed`` (or ``lane/roi_gray``).
+            False (the fused ``lane_pipeline`` node): the caller hands each frame to :meth:`on_frame`.
+    """
+
+    def __init__(self, subscribe: bool = True) -> None:
         self.algorithm = str(rospy.get_param("~algorithm", "dbscan"))
         if self.algorithm not in ALGORITHMS:
             raise SystemExit("lane_detector: unknown ~algorithm %r; known: %s"
@@ -111,6 +118,7 @@ class LaneDetectorNode:
         self.lane_model_bridge = ReconfigureBridge(LaneModelCfgType, [CameraGeometryConfig, LaneModelConfig],
                                                    self._on_lane_model_config, namespace="lane_model")
         rospy.Subscriber("camera_info", CameraInfo, self._on_camera_info, queue_size=1)
+        self.input = cls.INPUT
         topic = "lane/preprocessed" if cls.INPUT == "preprocessed" else "lane/roi_gray"
         if hasattr(self.detector, "warmup"):
             self.detector.warmup()  # load the model and run it once before the first real frame
@@ -119,8 +127,11 @@ class LaneDetectorNode:
             self._worker.start()
             rate = float(getattr(self.detector.config, "publish_rate_hz", 30.0))
             self._timer = heartbeat_timer(1.0 / rate, self._publish_latest, lambda exc: None)
-        self.sub = rospy.Subscriber(topic, Image, self._on_image, queue_size=1, buff_size=2 ** 24)
-        rospy.loginfo("lane_detector: %s on %s%s", self.algorithm, topic, " (asynchronous)" if self.is_async else "")
+        self.sub = None
+        if subscribe:
+            self.sub = rospy.Subscriber(topic, Image, self._on_image, queue_size=1, buff_size=2 ** 24)
+        rospy.loginfo("lane_detector: %s on %s%s", self.algorithm, topic if subscribe else "frames in this process",
+                      " (asynchronous)" if self.is_async else "")
 
     def _on_config(self, configs: Any, level: int) -> None:
         (config,) = configs
@@ -241,12 +252,17 @@ class LaneDetectorNode:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "lane_detector: dropped frame (%d so far): %s" % (self.dropped, exc))
             return
+        self.on_frame(msg.header, gray)
+
+    def on_frame(self, header: Any, gray: Any) -> None:
+        """One ``(h, w) uint8`` frame (the detector's ``INPUT``) with its header: detected now, or handed to
+        the asynchronous worker (which takes only the newest)."""
         if self.is_async:
             with self._lock:
-                self._newest = (msg.header, gray)  # older waiting frames are simply replaced
+                self._newest = (header, gray)  # older waiting frames are simply replaced
             self._wake.set()
             return
-        self._run(msg.header, gray)
+        self._run(header, gray)
 
     def _run(self, header: Any, gray: Any) -> Optional[Tuple[LaneEstimate, Optional[LaneModel]]]:
         want_debug = has_subscribers(self.pub_debug)

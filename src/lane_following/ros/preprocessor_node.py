@@ -15,7 +15,7 @@ preset's ``preprocessor`` section that the launch file loads):
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Callable, Optional
 
 import cv2
 import rospy
@@ -33,13 +33,33 @@ from lane_following.ros.common import (
 )
 
 
+#: ``sink(header, mask, gray)``: the in-process consumer of each frame's output (see :class:`PreprocessorNode`).
+Sink = Callable[[Any, Optional[Any], Optional[Any]], None]
+
+
 class PreprocessorNode:
-    def __init__(self) -> None:
+    """The preprocessor's ROS side; on its own node (``main``) or inside the ``lane_pipeline`` node.
+
+    Args:
+        sink: None (its own node): every frame's mask is published on ``lane/preprocessed``. Given (the
+            fused ``lane_pipeline`` node), each frame's output goes to ``sink(header, mask, gray)`` in the
+            image callback instead, and the topics are published only while something subscribes them:
+            ``mask`` is the ``lane/preprocessed`` array (None when ``want`` is "gray" and nobody
+            subscribes it), ``gray`` the ``lane/roi_gray`` array (only when ``want`` is "gray").
+        want: "mask" or "gray": what the sink needs (the detector's ``INPUT``).
+        namespace: where the cfg server and its parameters live ("" = this node's private namespace;
+            the fused node uses "/preprocessor", so the tuning surface is the same as with the two nodes).
+    """
+
+    def __init__(self, sink: Optional[Sink] = None, want: str = "mask", namespace: str = "") -> None:
+        if want not in ("mask", "gray"):
+            raise ValueError("want must be mask or gray, got %r" % (want,))
         self.preprocessor: Any = None
+        self._sink, self._want = sink, want
         self.pub = rospy.Publisher("lane/preprocessed", Image, queue_size=1)
         self.pub_debug = rospy.Publisher("lane/preprocessed/debug", Image, queue_size=1)
         self.pub_gray = rospy.Publisher("lane/roi_gray", Image, queue_size=1)
-        self.bridge = ReconfigureBridge(PreprocessorCfgType, [PreprocessConfig], self._on_config)
+        self.bridge = ReconfigureBridge(PreprocessorCfgType, [PreprocessConfig], self._on_config, namespace=namespace)
         self.dropped = 0
         self.sub = rospy.Subscriber("image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
 
@@ -51,19 +71,30 @@ class PreprocessorNode:
         preprocessor = self.preprocessor
         if preprocessor is None:
             return
+        sink = self._sink
+        want_gray = (sink is not None and self._want == "gray") or has_subscribers(self.pub_gray)
+        want_mask = sink is None or self._want == "mask" or has_subscribers(self.pub)
+        want_debug = preprocessor.config.debug_overlay and has_subscribers(self.pub_debug)
+        mask = gray = debug = None
         try:
             frame = _to_bgr_or_mono(msg)
-            want_debug = preprocessor.config.debug_overlay and has_subscribers(self.pub_debug)
-            result = preprocessor.process(frame, debug=want_debug)
+            if want_mask or want_debug:
+                result = preprocessor.process(frame, debug=want_debug)
+                mask, debug = result.image, result.debug
+            if want_gray:
+                gray = preprocessor.crop_gray(frame)
         except (ImageFormatError, ValueError) as exc:
             self.dropped += 1
             rospy.logwarn_throttle(2.0, "preprocessor: dropped frame (%d so far): %s" % (self.dropped, exc))
             return
-        self.pub.publish(image_msg(result.image, "mono8", msg.header))
-        if has_subscribers(self.pub_gray):
-            self.pub_gray.publish(image_msg(preprocessor.crop_gray(frame), "mono8", msg.header))
-        if result.debug is not None:
-            self.pub_debug.publish(image_msg(result.debug, "bgr8", msg.header))
+        if mask is not None and (sink is None or has_subscribers(self.pub)):
+            self.pub.publish(image_msg(mask, "mono8", msg.header))
+        if gray is not None and has_subscribers(self.pub_gray):
+            self.pub_gray.publish(image_msg(gray, "mono8", msg.header))
+        if debug is not None:
+            self.pub_debug.publish(image_msg(debug, "bgr8", msg.header))
+        if sink is not None:
+            sink(msg.header, mask if want_mask else None, gray)
 
 
 def _to_bgr_or_mono(msg: Image) -> Any:
