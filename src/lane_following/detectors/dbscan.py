@@ -64,7 +64,7 @@ class DbscanConfig(ConfigBase):
     extension_max_length_px: int = cfg_field(100, 0, 2000)
     min_segment_length_px: int = cfg_field(25, 0, 1000)
     point_source: str = cfg_field("segments")
-    sample_step_px: float = cfg_field(6.0, 1.0, 100.0)
+    sample_step_px: float = cfg_field(12.0, 1.0, 100.0)
     line_thickness_px: int = cfg_field(2, 1, 10)
     percent_downsample: float = cfg_field(10.0, 0.0, 100.0)
     max_points: int = cfg_field(200, 10, 2000)
