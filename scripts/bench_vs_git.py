@@ -35,7 +35,7 @@ import yaml  # noqa: E402
 
 from lane_following.detectors import create, detector_class  # noqa: E402
 from lane_following.preprocess import Preprocessor  # noqa: E402
-from lane_following.presets import load_preset, section_config  # noqa: E402
+from lane_following.presets import LANE_MODEL_KEY, load_preset, section_config  # noqa: E402
 
 
 def git_show(ref: str, path: str) -> str:
@@ -71,6 +71,7 @@ def old_detector(ref: str, name: str, setting: str) -> Any:
     if setting != "defaults":
         text = git_show(ref, "config/presets/%s/%s.yaml" % (setting, name))
         mapping = dict((yaml.safe_load(text) or {}).get("lane_detector") or {})
+        mapping.pop(LANE_MODEL_KEY, None)  # the lane model's section, not the detector's config (section_config)
     return cls(cls.Config.from_mapping(mapping, strict=True))
 
 
