@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import List, NamedTuple, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
 from sklearn.cluster import KMeans
 
-from lane_following.detectors import common
+from lane_following.detectors import common, kmeans1d
 from lane_following.detectors.base import LaneDetector, LaneEstimate, LaneStatus, register
 from lane_following.params import ConfigBase, cfg_field
 
@@ -66,21 +66,38 @@ class KMeansConfig(ConfigBase):
 def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
     """Per row of a ``(R, W) bool`` band, keep only the runs of True ``min_len <= length <= max_len`` px long.
 
+    A pixel lies in a run at least ``L`` long exactly when some ``L`` consecutive pixels of its row around it are
+    all True: the row's opening by a ``1 x L`` line (an erosion anchored at the line's first pixel, then a
+    dilation anchored at its last, zeros beyond the image).
+
     Returns:
         a new ``(R, W) bool`` array.
     """
-    r, w = band.shape
-    padded = np.zeros((r, w + 2), np.int8)
-    padded[:, 1:-1] = band
-    d = np.diff(padded, axis=1)  # (R, W + 1): +1 at run starts, -1 one past run ends
-    sr, sc = np.nonzero(d == 1)
-    _, ec = np.nonzero(d == -1)  # row-major order: the k-th end closes the k-th start
-    lengths = ec - sc
-    keep = (lengths >= min_len) & (lengths <= max_len)
-    delta = np.zeros((r, w + 1), np.int32)
-    np.add.at(delta, (sr[keep], sc[keep]), 1)
-    np.add.at(delta, (sr[keep], ec[keep]), -1)
-    return np.cumsum(delta, axis=1)[:, :w] > 0
+    u8 = band.astype(np.uint8)
+    kept = _runs_at_least(u8, max(1, int(min_len)))
+    longest = int(math.floor(max_len)) + 1  # integer lengths: length > max_len <=> length >= floor(max_len) + 1
+    if longest <= band.shape[1]:
+        kept &= ~_runs_at_least(u8, longest)
+    return kept.view(bool)
+
+
+def _runs_at_least(u8: np.ndarray, length: int) -> np.ndarray:
+    """``(R, W) uint8``, 1 on the pixels of ``u8`` (0/1) in a run at least ``length`` px long along its row."""
+    if length <= 1:
+        return u8.copy()
+    line = np.ones((1, length), np.uint8)
+    starts = cv2.erode(u8, line, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return cv2.dilate(starts, line, anchor=(length - 1, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+class BandPoints(NamedTuple):
+    """One band's white pixels after the filters (:meth:`KMeansDetector._points`)."""
+
+    xs: np.ndarray  # (N,) float64 x (px) of the kept pixels, ascending, one per pixel (a column white in several
+    # band rows weighs more)
+    ys: np.ndarray  # (N,) float64 their rows (px, in the image) with row_fit; else empty
+    white: np.ndarray  # (R, W) bool: the band's white after the slope filter, before the others (debug image)
+    saturated: bool  # every band row more than max_white_frac white
 
 
 @register
@@ -118,68 +135,87 @@ class KMeansDetector(LaneDetector):
         half = int(round(cfg.band_half_frac * h))
         return row, max(0, row - half), min(h, row + half + 1)
 
-    def _points(self, image: np.ndarray, r0: int, r1: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
-        """White pixels of the band after filtering.
+    def _points(self, image: np.ndarray, bands: Sequence[Tuple[int, int]]) -> List[BandPoints]:
+        """White pixels of each band (rows ``r0:r1``) after filtering.
 
-        Returns:
-            x (px, float64) of the kept white pixels, one entry per pixel (so a column white in several
-            band rows weighs more); their rows y (px, float64, in the image) when ``row_fit`` is on (else
-            empty); x of every white column of the band (for the debug image); and whether every band row
-            was saturated (more than ``max_white_frac`` white).
+        The bands' rows are filtered together, one below the other: the slope, saturation and run filters each
+        run once for all of them (their cost is mostly fixed per call), and each row is filtered as on its own.
         """
         cfg = self.config
         w = image.shape[1]
-        band = image[r0:r1] > 0
+        rows = np.concatenate([np.arange(r0, r1) for r0, r1 in bands])
+        white = image[rows] > 0  # (sum of the bands' heights, W)
         if cfg.min_abs_slope > 0.0:
-            band = self._steep_only(image, r0, r1, band)
-        white_per_row = np.count_nonzero(band, axis=1)
-        all_x = np.flatnonzero(band.any(axis=0))
-        # A row mostly white is glare or a puddle, not paint: drop it.
+            white &= self._steep_only(image, bands)
+        white_per_row = np.count_nonzero(white, axis=1)
+        # A row mostly white is glare or a puddle, not paint: dropped.
         rows_ok = white_per_row <= cfg.max_white_frac * w
-        if not np.any(rows_ok):
-            empty = common.EMPTY_POINTS[:, 0].astype(np.float64)
-            return empty, empty, all_x, bool(np.any(white_per_row))
         # Runs of white along a row narrower than paint are speckle or cracks; wider ones are blobs,
         # stop bars or crosswalks (the paper's "extraneous white features").
-        kept = keep_runs(band[rows_ok], cfg.min_run_px, cfg.max_run_frac * w)
-        counts = np.count_nonzero(kept, axis=0)
-        # Column histogram limit: paint continues across the band rows, isolated specks do not.
-        need = max(1, int(math.ceil(cfg.column_min_frac * kept.shape[0] - 1e-9)))
-        cols = np.flatnonzero(counts >= need)
-        if cfg.row_fit:
-            # Every kept pixel of the kept columns with its row, column-major so the subsampling below
-            # thins each column evenly like the histogram path.
-            sel = kept[:, cols]
-            ci, ri = np.nonzero(sel.T)
-            xs = cols[ci].astype(np.float64)
-            ys = (np.flatnonzero(rows_ok)[ri] + r0).astype(np.float64)
-        else:
-            xs = np.repeat(cols, counts[cols]).astype(np.float64)
-            ys = common.EMPTY_POINTS[:, 0].astype(np.float64)
-        if len(xs) > cfg.max_points:
-            pick = np.linspace(0, len(xs) - 1, cfg.max_points).round().astype(np.int64)
-            xs = xs[pick]
-            ys = ys[pick] if len(ys) else ys
-        return xs, ys, all_x, False
+        kept = keep_runs(white, cfg.min_run_px, cfg.max_run_frac * w)
+        out = []  # type: List[BandPoints]
+        start = 0
+        for r0, r1 in bands:
+            here = slice(start, start + r1 - r0)
+            start += r1 - r0
+            ok = rows_ok[here]
+            if not np.any(ok):
+                empty = common.EMPTY_POINTS[:, 0].astype(np.float64)
+                out.append(BandPoints(empty, empty, white[here], bool(np.any(white_per_row[here]))))
+                continue
+            band = kept[here][ok]
+            counts = np.count_nonzero(band, axis=0)
+            # Column histogram limit: paint continues across the band rows, isolated specks do not.
+            need = max(1, int(math.ceil(cfg.column_min_frac * band.shape[0] - 1e-9)))
+            cols = np.flatnonzero(counts >= need)
+            if cfg.row_fit:
+                # Every kept pixel of the kept columns with its row, column-major so the subsampling below
+                # thins each column evenly like the histogram path.
+                ci, ri = np.nonzero(band[:, cols].T)
+                xs = cols[ci].astype(np.float64)
+                ys = (np.flatnonzero(ok)[ri] + r0).astype(np.float64)
+            else:
+                xs = np.repeat(cols, counts[cols]).astype(np.float64)
+                ys = common.EMPTY_POINTS[:, 0].astype(np.float64)
+            if len(xs) > cfg.max_points:
+                pick = np.linspace(0, len(xs) - 1, cfg.max_points).round().astype(np.int64)
+                xs = xs[pick]
+                ys = ys[pick] if len(ys) else ys
+            out.append(BandPoints(xs, ys, white[here], False))
+        return out
 
-    def _steep_only(self, image: np.ndarray, r0: int, r1: int, band: np.ndarray) -> np.ndarray:
-        """``band`` (rows ``r0:r1`` of the mask, bool) without the white blobs that lie flatter than a lane line.
+    def _steep_only(self, image: np.ndarray, bands: Sequence[Tuple[int, int]]) -> np.ndarray:
+        """``(sum of the bands' heights, W) bool`` for the bands' rows, one band below the other: the white pixels
+        of blobs that do not lie flatter than a lane line.
 
         Each 8-connected white blob of a window ``slope_window_frac`` of the height taller than the band on
         each side is kept when its pixels' least-squares line ``x(y)`` has ``|dy/dx| >= min_abs_slope``:
         lane lines run toward the horizon, while a sunlit strip between tree shadows, a shadow's edge, a stop
         bar or a crosswalk stripe lies across the road (DBSCAN's Hough segments pass the same slope limit).
+        The windows are labelled in one image, one below the other with a row of zeros between them (no blob
+        spans two), each pixel's row counted from its own window's top: every blob as if its window was alone.
         """
         cfg = self.config
-        h = image.shape[0]
+        h, w = image.shape
         m = int(round(cfg.slope_window_frac * h))
-        w0, w1 = max(0, r0 - m), min(h, r1 + m)
-        window = (image[w0:w1] > 0).astype(np.uint8)
-        n, labels = cv2.connectedComponents(window, connectivity=8)
+        windows = [(max(0, r0 - m), min(h, r1 + m)) for r0, r1 in bands]
+        stack = np.zeros((sum(w1 - w0 + 1 for w0, w1 in windows), w), np.uint8)
+        band_rows, window_row = [], []  # type: List[np.ndarray], List[np.ndarray]
+        top = 0
+        for (r0, r1), (w0, w1) in zip(bands, windows):
+            np.greater(image[w0:w1], 0, out=stack[top: top + w1 - w0].view(bool))
+            band_rows.append(np.arange(top + r0 - w0, top + r1 - w0))
+            window_row.append(np.arange(w1 - w0 + 1))
+            top += w1 - w0 + 1
+        n, labels = cv2.connectedComponents(stack, connectivity=8)
         if n <= 1:
-            return band
-        yi, xi = np.nonzero(window)  # row-major, as the sums below want
-        lab, xf, yf = labels[yi, xi], xi.astype(np.float64), yi.astype(np.float64)
+            return np.zeros((sum(r1 - r0 for r0, r1 in bands), w), bool)
+        # (M, 1, 2) int32 x, y: cv2.findNonZero takes ~10 us where np.nonzero takes ~100 us. Every sum below is of
+        # integers (exact in float64), so the pixels' order does not matter.
+        xy = cv2.findNonZero(stack).reshape(-1, 2)
+        xi, yi = xy[:, 0], xy[:, 1]
+        lab = labels.ravel()[yi * w + xi].astype(np.intp)  # bincount's index type: converted once, not per call
+        xf, yf = xi.astype(np.float64), np.concatenate(window_row)[yi].astype(np.float64)
         cnt = np.bincount(lab, minlength=n).astype(np.float64)
         cnt[0] = 1.0
         sx, sy = np.bincount(lab, xf, n), np.bincount(lab, yf, n)
@@ -191,7 +227,7 @@ class KMeansDetector(LaneDetector):
         # two rows cannot be judged: kept (the run filters see it).
         steep = (syy < 0.5) | (np.abs(sxy) * cfg.min_abs_slope <= syy)
         steep[0] = False
-        return band & steep[labels[r0 - w0: r1 - w0]]
+        return steep[labels[np.concatenate(band_rows)]]
 
     def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int, warm: bool = True) -> np.ndarray:
         """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``.
@@ -200,21 +236,31 @@ class KMeansDetector(LaneDetector):
         search row instead of the cluster's mean x: in a tall band a line's pixels span many rows, and
         in perspective their mean x is the line's x at their mean row, which moves with the dashes.
         """
-        if len(np.unique(xs)) < 2:
+        if xs.min() == xs.max():
             # K-Means cannot make two clusters of one distinct value.
             return np.array([self._x_at_row(xs, ys, row)])
-        init = "k-means++"  # type: object
+        init = None  # type: Optional[np.ndarray]  # k-means++
         if warm and self.config.warm_start and self._left is not None and self._right is not None \
                 and self._right > self._left:
-            init = np.array([[self._left], [self._right]])
-        km = KMeans(n_clusters=2, init=init, n_init=1, algorithm="lloyd", random_state=RANDOM_STATE)
-        with common.sklearn_single_thread():
-            km.fit(xs.reshape(-1, 1))
+            init = np.array([self._left, self._right])
+        fit = kmeans1d.two_means(xs, init, RANDOM_STATE)
+        if fit is None:
+            fit = self._sklearn_two_means(xs, init)
+        centres, labels = fit
         if len(ys) == 0:
-            return np.sort(km.cluster_centers_.reshape(-1))
-        labels = km.labels_
+            return np.sort(centres)
         return np.sort(np.array([self._x_at_row(xs[labels == k], ys[labels == k], row)
                                  for k in range(2) if np.any(labels == k)]))
+
+    @staticmethod
+    def _sklearn_two_means(xs: np.ndarray, init: Optional[np.ndarray]) -> Tuple[np.ndarray, np.ndarray]:
+        """scikit-learn's ``KMeans`` itself: ``(2,)`` centroids and ``(N,)`` labels, where :mod:`kmeans1d` cannot
+        promise its result (a point equidistant from both centres within rounding, an empty cluster)."""
+        km = KMeans(n_clusters=2, init="k-means++" if init is None else init.reshape(2, 1), n_init=1,
+                    algorithm="lloyd", random_state=RANDOM_STATE)
+        with common.sklearn_single_thread():
+            km.fit(xs.reshape(-1, 1))
+        return km.cluster_centers_.reshape(-1), km.labels_
 
     @staticmethod
     def _x_at_row(xs: np.ndarray, ys: np.ndarray, row: int) -> float:
@@ -230,7 +276,7 @@ class KMeansDetector(LaneDetector):
         cfg = self.config  # type: KMeansConfig
         h, w = image.shape
         row, r0, r1 = self._search_rows(h)
-        xs, ys, all_x, saturated = self._points(image, r0, r1)
+        xs, ys, white, saturated = self._points(image, [(r0, r1)])[0]
         centres = np.zeros(0)
         est = None  # type: Optional[LaneEstimate]
         band = (r0, r1)
@@ -245,7 +291,7 @@ class KMeansDetector(LaneDetector):
         if est is None and cfg.alt_bands > 0 and (len(xs) == 0 or cfg.alt_on_one_line):
             alt = self._alternate(image, row, len(xs) > 0)
             if alt is not None:
-                est, band, xs, all_x, centres = alt
+                est, band, xs, white, centres = alt
         if est is None and len(xs):
             self._held = 0
             side = self._one_line(self._x_at_row(xs, ys, row), w)
@@ -255,7 +301,7 @@ class KMeansDetector(LaneDetector):
                                        ((seen, float(r0), seen, float(r1 - 1)),))
         if est is None:
             est = self._held_estimate(image, row)
-        dbg = self._draw(image, est, band[0], band[1], xs, all_x, centres, saturated) if debug else None
+        dbg = self._draw(image, est, band[0], band[1], xs, white, centres, saturated) if debug else None
         return est, dbg
 
     def _two_lines(self, centres: np.ndarray, w: int, scale: float) -> bool:
@@ -304,42 +350,41 @@ class KMeansDetector(LaneDetector):
         width scaled to that row; the state is not changed). None: no band helps.
 
         Returns:
-            (estimate, (r0, r1) of the band used, its points' x, its white columns' x, its centroids).
+            (estimate, (r0, r1) of the band used, its points' x, its ``(R, W) bool`` white (see :class:`BandPoints`),
+            its centroids).
         """
         cfg = self.config
         h, w = image.shape
         step = max(1, int(round(cfg.alt_band_step_frac * (h - 1))))
         half = int(round(cfg.band_half_frac * h))
         one = None  # type: Optional[Tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray]]
-        for k in range(1, cfg.alt_bands + 1):
-            for y in (row - k * step, row + k * step):
-                if y < 0 or y > h - 1:
-                    continue
-                a0, a1 = max(0, y - half), min(h, y + half + 1)
-                xs, ys, all_x, _ = self._points(image, a0, a1)
-                if len(xs) == 0:
-                    continue
-                scale = self.width_scale(y, h)
-                # Centroids lie within the points' span: a span below the gap cannot be two lines (no fit needed).
-                wide = xs.max() - xs.min() >= cfg.min_lane_gap_frac * w * scale
-                centres = self._centroids(xs, ys, y, warm=False) if wide else np.zeros(0)
-                if wide and self._two_lines(centres, w, scale):
-                    self._held = 0
-                    left, right = float(centres[0]), float(centres[1])
-                    vx = (w - 1) / 2.0
-                    width = (right - left) / scale
-                    mid = vx + (0.5 * (left + right) - vx) / scale
-                    self._lane_width = width
-                    self._left, self._right = mid - 0.5 * width, mid + 0.5 * width
-                    self._assumed = "both"
-                    lines = ((left, float(a0), left, float(a1 - 1)), (right, float(a0), right, float(a1 - 1)))
-                    est = common.make_estimate(LaneStatus.TWO_LINES, 0.5 * (left + right), y, image, lines)
-                    return est, (a0, a1), xs, all_x, centres
-                if one is None:
-                    one = (y, a0, a1, xs, ys, all_x)
+        rows = [y for k in range(1, cfg.alt_bands + 1) for y in (row - k * step, row + k * step) if 0 <= y <= h - 1]
+        bands = [(max(0, y - half), min(h, y + half + 1)) for y in rows]
+        # All bands' points at once (cheaper than one band at a time, even when the first band is the lane).
+        for y, (a0, a1), (xs, ys, white, _) in zip(rows, bands, self._points(image, bands) if bands else []):
+            if len(xs) == 0:
+                continue
+            scale = self.width_scale(y, h)
+            # Centroids lie within the points' span: a span below the gap cannot be two lines (no fit needed).
+            wide = xs.max() - xs.min() >= cfg.min_lane_gap_frac * w * scale
+            centres = self._centroids(xs, ys, y, warm=False) if wide else np.zeros(0)
+            if wide and self._two_lines(centres, w, scale):
+                self._held = 0
+                left, right = float(centres[0]), float(centres[1])
+                vx = (w - 1) / 2.0
+                width = (right - left) / scale
+                mid = vx + (0.5 * (left + right) - vx) / scale
+                self._lane_width = width
+                self._left, self._right = mid - 0.5 * width, mid + 0.5 * width
+                self._assumed = "both"
+                lines = ((left, float(a0), left, float(a1 - 1)), (right, float(a0), right, float(a1 - 1)))
+                est = common.make_estimate(LaneStatus.TWO_LINES, 0.5 * (left + right), y, image, lines)
+                return est, (a0, a1), xs, white, centres
+            if one is None:
+                one = (y, a0, a1, xs, ys, white)
         if one is None or have_main:
             return None
-        y, a0, a1, xs, ys, all_x = one
+        y, a0, a1, xs, ys, white = one
         self._held = 0
         x = self._x_at_row(xs, ys, y)
         scale = self.width_scale(y, h)
@@ -351,7 +396,7 @@ class KMeansDetector(LaneDetector):
             ref = (w - 1) / 2.0
         cx = x - 0.5 * width if x > ref else x + 0.5 * width
         est = common.make_estimate(LaneStatus.ONE_LINE, cx, y, image, ((x, float(a0), x, float(a1 - 1)),))
-        return est, (a0, a1), xs, all_x, np.array([x])
+        return est, (a0, a1), xs, white, np.array([x])
 
     def _one_line(self, x: float, w: int) -> str:
         """Update the side the single line ``x`` lies on; keep (or assume) the other line; return the side."""
@@ -387,13 +432,14 @@ class KMeansDetector(LaneDetector):
         self._held += 1
         return common.make_estimate(LaneStatus.HELD, 0.5 * (self._left + self._right), row, image)
 
-    def _draw(self, image: np.ndarray, est: LaneEstimate, r0: int, r1: int, xs: np.ndarray, all_x: np.ndarray,
+    def _draw(self, image: np.ndarray, est: LaneEstimate, r0: int, r1: int, xs: np.ndarray, white: np.ndarray,
               centres: np.ndarray, saturated: bool) -> np.ndarray:
         canvas = common.debug_canvas(image)
         common.draw_row(canvas, r0, common.BLUE)
         common.draw_row(canvas, r1 - 1, common.BLUE)
         yrow = 0.5 * (r0 + r1 - 1)
         # Rejected white columns grey, the ones clustered red.
+        all_x = np.flatnonzero(white.any(axis=0))
         common.draw_points(canvas, np.stack([all_x, np.full(len(all_x), yrow)], 1), common.GREY, 2)
         common.draw_points(canvas, np.stack([xs, np.full(len(xs), yrow)], 1), common.RED, 2)
         for i, c in enumerate(centres):
