@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import List, NamedTuple, Optional, Sequence, Tuple
+from typing import Dict, List, NamedTuple, Optional, Sequence, Tuple
 
 import cv2
 import numpy as np
@@ -33,6 +33,8 @@ from lane_following.detectors.base import LaneDetector, LaneEstimate, LaneStatus
 from lane_following.params import ConfigBase, cfg_field
 
 RANDOM_STATE = 0  # fixed seed: the same frame always gives the same centroids
+_NO_X = np.zeros(0, np.float64)  # no points (read-only)
+_NO_X.setflags(write=False)
 
 
 @dataclass(frozen=True)
@@ -76,16 +78,22 @@ def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
     u8 = band.astype(np.uint8)
     kept = _runs_at_least(u8, max(1, int(min_len)))
     longest = int(math.floor(max_len)) + 1  # integer lengths: length > max_len <=> length >= floor(max_len) + 1
-    if longest <= band.shape[1]:
+    # A run that long needs that many white pixels in its row.
+    if longest <= band.shape[1] and len(band) and int(np.count_nonzero(band, axis=1).max()) >= longest:
         kept &= ~_runs_at_least(u8, longest)
     return kept.view(bool)
+
+
+_LINES: Dict[int, np.ndarray] = {}
 
 
 def _runs_at_least(u8: np.ndarray, length: int) -> np.ndarray:
     """``(R, W) uint8``, 1 on the pixels of ``u8`` (0/1) in a run at least ``length`` px long along its row."""
     if length <= 1:
         return u8.copy()
-    line = np.ones((1, length), np.uint8)
+    if length not in _LINES:
+        _LINES[length] = np.ones((1, length), np.uint8)
+    line = _LINES[length]
     starts = cv2.erode(u8, line, anchor=(0, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
     return cv2.dilate(starts, line, anchor=(length - 1, 0), borderType=cv2.BORDER_CONSTANT, borderValue=0)
 
@@ -159,9 +167,8 @@ class KMeansDetector(LaneDetector):
             here = slice(start, start + r1 - r0)
             start += r1 - r0
             ok = rows_ok[here]
-            if not np.any(ok):
-                empty = common.EMPTY_POINTS[:, 0].astype(np.float64)
-                out.append(BandPoints(empty, empty, white[here], bool(np.any(white_per_row[here]))))
+            if not ok.any():
+                out.append(BandPoints(_NO_X, _NO_X, white[here], bool(white_per_row[here].any())))
                 continue
             band = kept[here][ok]
             counts = np.count_nonzero(band, axis=0)
@@ -176,7 +183,7 @@ class KMeansDetector(LaneDetector):
                 ys = (np.flatnonzero(ok)[ri] + r0).astype(np.float64)
             else:
                 xs = np.repeat(cols, counts[cols]).astype(np.float64)
-                ys = common.EMPTY_POINTS[:, 0].astype(np.float64)
+                ys = _NO_X
             if len(xs) > cfg.max_points:
                 pick = np.linspace(0, len(xs) - 1, cfg.max_points).round().astype(np.int64)
                 xs = xs[pick]
@@ -210,18 +217,24 @@ class KMeansDetector(LaneDetector):
         n, labels = cv2.connectedComponents(stack, connectivity=8)
         if n <= 1:
             return np.zeros((sum(r1 - r0 for r0, r1 in bands), w), bool)
-        # (M, 1, 2) int32 x, y: cv2.findNonZero takes ~10 us where np.nonzero takes ~100 us. Every sum below is of
-        # integers (exact in float64), so the pixels' order does not matter.
+        # Each blob's sums over its pixels, added up run by run (a run of white along a row lies in one blob): a
+        # tenth of the additions. They are all sums of integers, exact in float64 in any order, so the moments
+        # below are those of the pixel by pixel sums to the bit. cv2.findNonZero: (M, 1, 2) int32 x, y, row-major.
         xy = cv2.findNonZero(stack).reshape(-1, 2)
-        xi, yi = xy[:, 0], xy[:, 1]
-        lab = labels.ravel()[yi * w + xi].astype(np.intp)  # bincount's index type: converted once, not per call
-        xf, yf = xi.astype(np.float64), np.concatenate(window_row)[yi].astype(np.float64)
-        cnt = np.bincount(lab, minlength=n).astype(np.float64)
+        flat = xy[:, 1] * (w + 1) + xy[:, 0]  # a column of gap between rows: no run continues on the next row
+        cut = np.flatnonzero(np.diff(flat) != 1)
+        first, last = np.concatenate(([0], cut + 1)), np.concatenate((cut, [len(flat) - 1]))
+        x0, x1, row = xy[first, 0], xy[last, 0], xy[first, 1]
+        lab = labels[row, x0].astype(np.intp)
+        length = (x1 - x0 + 1).astype(np.float64)
+        y = np.concatenate(window_row)[row].astype(np.float64)  # the row within the run's own window
+        sum_x = 0.5 * (x0 + x1).astype(np.float64) * length  # x0 + ... + x1, an integer
+        cnt = np.bincount(lab, length, n)
         cnt[0] = 1.0
-        sx, sy = np.bincount(lab, xf, n), np.bincount(lab, yf, n)
+        sx, sy = np.bincount(lab, sum_x, n), np.bincount(lab, length * y, n)
         mx, my = sx / cnt, sy / cnt
-        syy = np.bincount(lab, yf * yf, n) / cnt - my * my
-        sxy = np.bincount(lab, xf * yf, n) / cnt - mx * my
+        syy = np.bincount(lab, length * y * y, n) / cnt - my * my
+        sxy = np.bincount(lab, sum_x * y, n) / cnt - mx * my
         # The blob's x as a least-squares line of y, x = a y + b: a = cov(x, y) / var(y) is its dx/dy (a thick
         # upright line has a ~ 0 whatever its width; a strip at |dy/dx| = 0.25 has |a| = 4). A blob of one or
         # two rows cannot be judged: kept (the run filters see it).

@@ -74,7 +74,7 @@ def _kmeans_plusplus(x: np.ndarray, seed: int) -> Tuple[float, float]:
     np.maximum(closest, 0, out=closest)
     pot = closest @ weight
     ids = np.searchsorted(np.cumsum(closest), _draws(seed)[1] * pot)  # cumsum of weight * closest
-    np.clip(ids, None, n - 1, out=ids)
+    np.minimum(ids, n - 1, out=ids)  # np.clip(ids, None, n - 1): a candidate past the end by rounding
     cand = x[ids]
     dist = -2 * np.multiply.outer(cand, x)
     dist += (cand * cand)[:, np.newaxis]
