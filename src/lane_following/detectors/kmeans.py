@@ -16,7 +16,8 @@ is carried to the search row. With no paint in the search band at all, the neare
 
 State (cleared by :meth:`KMeansDetector.reset`): the previous left and right centroids (px), which of
 them (if any) was assumed from the lane width rather than seen, the last measured lane width (px), and
-the count of consecutive HELD frames.
+the count of consecutive HELD frames; and whether the last frame needed the alternate bands (which only decides
+whether they are filtered together with the search band, not what comes out).
 """
 from __future__ import annotations
 
@@ -134,6 +135,7 @@ class KMeansDetector(LaneDetector):
         self._lane_width = None  # type: Optional[float]
         self._assumed = None  # type: Optional[str]  # side whose centroid was assumed, not observed
         self._held = 0
+        self._alt_needed = False  # the last frame needed the alternate bands (a cost hint: see _detect)
 
     # -- steps ---------------------------------------------------------------
 
@@ -289,7 +291,15 @@ class KMeansDetector(LaneDetector):
         cfg = self.config  # type: KMeansConfig
         h, w = image.shape
         row, r0, r1 = self._search_rows(h)
-        xs, ys, white, saturated = self._points(image, [(r0, r1)])[0]
+        alt_rows = self._alternate_rows(h, row) if cfg.alt_bands > 0 else []
+        half = int(round(cfg.band_half_frac * h))
+        alt_bands = [(max(0, y - half), min(h, y + half + 1)) for y in alt_rows]
+        # Filtering bands costs mostly per call: when the last frame needed the alternate bands (consecutive frames
+        # are alike), they are filtered with the search band, else only when needed. The results are the same.
+        together = self._alt_needed and bool(alt_bands)
+        points = self._points(image, [(r0, r1)] + (alt_bands if together else []))
+        xs, ys, white, saturated = points[0]
+        self._alt_needed = False
         centres = np.zeros(0)
         est = None  # type: Optional[LaneEstimate]
         band = (r0, r1)
@@ -302,7 +312,9 @@ class KMeansDetector(LaneDetector):
                 self._assumed = None
                 est = self._two_line_estimate(image, row, r0, r1)
         if est is None and cfg.alt_bands > 0 and (len(xs) == 0 or cfg.alt_on_one_line):
-            alt = self._alternate(image, row, len(xs) > 0)
+            self._alt_needed = True
+            alt_points = points[1:] if together else (self._points(image, alt_bands) if alt_bands else [])
+            alt = self._alternate(image, len(xs) > 0, alt_rows, alt_bands, alt_points)
             if alt is not None:
                 est, band, xs, white, centres = alt
         if est is None and len(xs):
@@ -348,7 +360,15 @@ class KMeansDetector(LaneDetector):
             return 1.0
         return max(0.05, (y - yh) / (row - yh))
 
-    def _alternate(self, image: np.ndarray, row: int, have_main: bool
+    def _alternate_rows(self, h: int, row: int) -> List[int]:
+        """The alternate bands' rows: ``alt_band_step_frac`` of the height apart above and below the search row
+        ``row``, nearest first (above before below), inside the image."""
+        cfg = self.config
+        step = max(1, int(round(cfg.alt_band_step_frac * (h - 1))))
+        return [y for k in range(1, cfg.alt_bands + 1) for y in (row - k * step, row + k * step) if 0 <= y <= h - 1]
+
+    def _alternate(self, image: np.ndarray, have_main: bool, rows: Sequence[int], bands: Sequence[Tuple[int, int]],
+                   points: Sequence[BandPoints]
                    ) -> Optional[Tuple[LaneEstimate, Tuple[int, int], np.ndarray, np.ndarray, np.ndarray]]:
         """The lane from the nearest other band when the search band shows no two lines.
 
@@ -368,13 +388,8 @@ class KMeansDetector(LaneDetector):
         """
         cfg = self.config
         h, w = image.shape
-        step = max(1, int(round(cfg.alt_band_step_frac * (h - 1))))
-        half = int(round(cfg.band_half_frac * h))
         one = None  # type: Optional[Tuple[int, int, int, np.ndarray, np.ndarray, np.ndarray]]
-        rows = [y for k in range(1, cfg.alt_bands + 1) for y in (row - k * step, row + k * step) if 0 <= y <= h - 1]
-        bands = [(max(0, y - half), min(h, y + half + 1)) for y in rows]
-        # All bands' points at once (cheaper than one band at a time, even when the first band is the lane).
-        for y, (a0, a1), (xs, ys, white, _) in zip(rows, bands, self._points(image, bands) if bands else []):
+        for y, (a0, a1), (xs, ys, white, _) in zip(rows, bands, points):
             if len(xs) == 0:
                 continue
             scale = self.width_scale(y, h)
