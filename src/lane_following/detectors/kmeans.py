@@ -66,12 +66,16 @@ class KMeansConfig(ConfigBase):
     width_max_ratio: float = cfg_field(1.7, 0.0, 10.0)
 
 
-def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
+def keep_runs(band: np.ndarray, min_len: int, max_len: float, row_counts: Optional[np.ndarray] = None
+              ) -> np.ndarray:
     """Per row of a ``(R, W) bool`` band, keep only the runs of True ``min_len <= length <= max_len`` px long.
 
     A pixel lies in a run at least ``L`` long exactly when some ``L`` consecutive pixels of its row around it are
     all True: the row's opening by a ``1 x L`` line (an erosion anchored at the line's first pixel, then a
     dilation anchored at its last, zeros beyond the image).
+
+    Args:
+        row_counts: ``(R,)`` True pixels of each row, if the caller has them.
 
     Returns:
         a new ``(R, W) bool`` array.
@@ -80,7 +84,9 @@ def keep_runs(band: np.ndarray, min_len: int, max_len: float) -> np.ndarray:
     kept = _runs_at_least(u8, max(1, int(min_len)))
     longest = int(math.floor(max_len)) + 1  # integer lengths: length > max_len <=> length >= floor(max_len) + 1
     # A run that long needs that many white pixels in its row.
-    if longest <= band.shape[1] and len(band) and int(np.count_nonzero(band, axis=1).max()) >= longest:
+    if row_counts is None:
+        row_counts = np.count_nonzero(band, axis=1)
+    if longest <= band.shape[1] and len(band) and int(row_counts.max()) >= longest:
         kept &= ~_runs_at_least(u8, longest)
     return kept.view(bool)
 
@@ -162,7 +168,7 @@ class KMeansDetector(LaneDetector):
         rows_ok = white_per_row <= cfg.max_white_frac * w
         # Runs of white along a row narrower than paint are speckle or cracks; wider ones are blobs,
         # stop bars or crosswalks (the paper's "extraneous white features").
-        kept = keep_runs(white, cfg.min_run_px, cfg.max_run_frac * w)
+        kept = keep_runs(white, cfg.min_run_px, cfg.max_run_frac * w, white_per_row)
         out = []  # type: List[BandPoints]
         start = 0
         for r0, r1 in bands:
@@ -209,13 +215,16 @@ class KMeansDetector(LaneDetector):
         m = int(round(cfg.slope_window_frac * h))
         windows = [(max(0, r0 - m), min(h, r1 + m)) for r0, r1 in bands]
         stack = np.zeros((sum(w1 - w0 + 1 for w0, w1 in windows), w), np.uint8)
-        band_rows, window_row = [], []  # type: List[np.ndarray], List[np.ndarray]
+        # The windows' first rows and the bands' rows, in the stack.
+        tops, band_rows = [], []  # type: List[int], List[int]
         top = 0
         for (r0, r1), (w0, w1) in zip(bands, windows):
             np.greater(image[w0:w1], 0, out=stack[top: top + w1 - w0].view(bool))
-            band_rows.append(np.arange(top + r0 - w0, top + r1 - w0))
-            window_row.append(np.arange(w1 - w0 + 1))
+            tops.append(top)
+            band_rows.extend(range(top + r0 - w0, top + r1 - w0))
             top += w1 - w0 + 1
+        # each stack row's row within its own window
+        window_row = np.arange(len(stack)) - np.repeat(tops, [w1 - w0 + 1 for w0, w1 in windows])
         n, labels = cv2.connectedComponents(stack, connectivity=8)
         if n <= 1:
             return np.zeros((sum(r1 - r0 for r0, r1 in bands), w), bool)
@@ -229,7 +238,7 @@ class KMeansDetector(LaneDetector):
         x0, x1, row = xy[first, 0], xy[last, 0], xy[first, 1]
         lab = labels[row, x0].astype(np.intp)
         length = (x1 - x0 + 1).astype(np.float64)
-        y = np.concatenate(window_row)[row].astype(np.float64)  # the row within the run's own window
+        y = window_row[row].astype(np.float64)
         sum_x = 0.5 * (x0 + x1).astype(np.float64) * length  # x0 + ... + x1, an integer
         cnt = np.bincount(lab, length, n)
         cnt[0] = 1.0
@@ -242,7 +251,7 @@ class KMeansDetector(LaneDetector):
         # two rows cannot be judged: kept (the run filters see it).
         steep = (syy < 0.5) | (np.abs(sxy) * cfg.min_abs_slope <= syy)
         steep[0] = False
-        return steep[labels[np.concatenate(band_rows)]]
+        return steep[labels[band_rows]]
 
     def _centroids(self, xs: np.ndarray, ys: np.ndarray, row: int, warm: bool = True) -> np.ndarray:
         """Sorted 1 or 2 K-Means centroids (px) of the x coordinates ``xs``.

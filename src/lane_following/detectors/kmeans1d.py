@@ -186,7 +186,7 @@ def two_means(xs: np.ndarray, init: Optional[np.ndarray] = None, seed: int = 0
     n = len(x)
     if n < 2 or np.any(x[1:, 0] < x[:-1, 0]):
         return None
-    x_mean = x.mean(axis=0)
+    x_mean = np.add.reduce(x, axis=0) / n  # x.mean(axis=0) without its wrapper
     x -= x_mean
     # _tolerance: np.var(X) is the mean of the squares of X - X.mean(), which is x here.
     tol = float((x[:, 0] * x[:, 0]).sum()) / n * TOL
