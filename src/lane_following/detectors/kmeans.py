@@ -312,7 +312,7 @@ class KMeansDetector(LaneDetector):
         centres = np.zeros(0)
         est = None  # type: Optional[LaneEstimate]
         band = (r0, r1)
-        if len(xs):
+        if len(xs) and (debug or self._may_be_two_lines(xs, ys, w, 1.0)):
             centres = self._centroids(xs, ys, row)
             if self._two_lines(centres, w, 1.0):
                 self._held = 0
@@ -350,6 +350,18 @@ class KMeansDetector(LaneDetector):
         expected = cfg.lane_width_frac * w * scale
         return bool(d >= cfg.min_lane_gap_frac * w * scale and d > 0
                     and cfg.width_min_ratio * expected <= d <= cfg.width_max_ratio * expected)
+
+    def _may_be_two_lines(self, xs: np.ndarray, ys: np.ndarray, w: int, scale: float) -> bool:
+        """False when the points ``xs`` cannot give centroids that :meth:`_two_lines` accepts, so the fit can be
+        skipped: a cluster's mean lies within the points' span, so two centroids are at most the span apart, and
+        a span below the smallest lane width allowed (``width_min_ratio``) cannot be two lines. With ``row_fit``
+        (rows ``ys`` given) a centroid is a fitted line's x at the row, which may lie outside: always True."""
+        cfg = self.config
+        if len(ys):
+            return True
+        least = cfg.width_min_ratio * cfg.lane_width_frac * w * scale
+        # A margin far above the rounding of a mean (a centroid may exceed the span by an ulp).
+        return bool(xs.max() - xs.min() >= least - 1e-6 * (1.0 + least))
 
     def _two_line_estimate(self, image: np.ndarray, row: int, r0: int, r1: int) -> LaneEstimate:
         assert self._left is not None and self._right is not None
@@ -403,7 +415,7 @@ class KMeansDetector(LaneDetector):
                 continue
             scale = self.width_scale(y, h)
             # Centroids lie within the points' span: a span below the gap cannot be two lines (no fit needed).
-            wide = xs.max() - xs.min() >= cfg.min_lane_gap_frac * w * scale
+            wide = xs.max() - xs.min() >= cfg.min_lane_gap_frac * w * scale and self._may_be_two_lines(xs, ys, w, scale)
             centres = self._centroids(xs, ys, y, warm=False) if wide else np.zeros(0)
             if wide and self._two_lines(centres, w, scale):
                 self._held = 0
