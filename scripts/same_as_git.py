@@ -3,9 +3,10 @@
 
 Both versions (the old one read with ``git show`` as in ``bench_vs_git.py``) get the same masks in the same order,
 each keeping its own state between frames; every frame's estimate (status, centre, lines, confidence) and debug
-image must be equal, bit for bit. Sets: the udacity_p1 frames at 640x480 and the 56 synthetic scenes with each
-preset given, and the road-check inputs (``road_images`` clips and stills, native size) with the highway preset;
-each set is run forwards, then in a shuffled order, then forwards again (the state carried across).
+image must be equal, bit for bit (the new code's estimates also when it makes no debug image). Sets: the
+udacity_p1 frames at 640x480 and the 56 synthetic scenes with each preset given, and the road-check inputs
+(``road_images`` clips and stills, native size) with the highway preset; each set is run forwards, then in a
+shuffled order, then forwards again (the state carried across).
 
     .venv/bin/python scripts/same_as_git.py --ref main --algorithms kmeans
 
@@ -41,6 +42,7 @@ def same_estimate(a: Any, b: Any) -> bool:
 def compare(ref: str, name: str, setting: str, frames: List[np.ndarray]) -> Tuple[int, int, int]:
     """(frames run, estimates differing, debug images differing)."""
     old, new = bench_vs_git.old_detector(ref, name, setting), bench_vs_git.new_detector(name, setting)
+    plain = bench_vs_git.new_detector(name, setting)  # without debug images (a detector may skip work then)
     masks = bench_vs_git.masks_for(name, setting, frames)
     order = list(range(len(masks)))
     shuffled = list(np.random.default_rng(0).permutation(len(masks)))
@@ -48,7 +50,8 @@ def compare(ref: str, name: str, setting: str, frames: List[np.ndarray]) -> Tupl
     for i in order + shuffled + order:
         a, b = old.detect(masks[i], debug=True), new.detect(masks[i], debug=True)
         n += 1
-        bad += not same_estimate(a.estimate, b.estimate)
+        c = plain.detect(masks[i])
+        bad += not (same_estimate(a.estimate, b.estimate) and same_estimate(a.estimate, c.estimate))
         bad_dbg += not np.array_equal(a.debug, b.debug)
     return n, bad, bad_dbg
 

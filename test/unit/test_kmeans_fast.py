@@ -260,14 +260,18 @@ def test_detector_equals_its_reference_frame_by_frame(name: str, monkeypatch: py
     frames = masks()
     fast = create("kmeans", CONFIGS[name])
     got = [fast.detect(m, debug=True) for m in frames]
+    # Without the debug image a fit that cannot give two lines is skipped: the estimates must not change.
+    plain = create("kmeans", CONFIGS[name])
+    got_plain = [plain.detect(m).estimate for m in frames]
     with monkeypatch.context() as patch:
         ref = reference_detector(CONFIGS[name], patch)
         want = [ref.detect(m, debug=True) for m in frames]
     statuses = set()
-    for i, (a, b) in enumerate(zip(got, want)):
+    for i, (a, b, c) in enumerate(zip(got, want, got_plain)):
         ea, eb = a.estimate, b.estimate
-        assert ea.status == eb.status and ea.lines == eb.lines, "frame %d" % i
-        np.testing.assert_array_equal([ea.cx, ea.cy], [eb.cx, eb.cy], err_msg="frame %d" % i)
+        for e in (ea, c):
+            assert e.status == eb.status and e.lines == eb.lines, "frame %d" % i
+            np.testing.assert_array_equal([e.cx, e.cy], [eb.cx, eb.cy], err_msg="frame %d" % i)
         np.testing.assert_array_equal(a.debug, b.debug, err_msg="frame %d" % i)
         statuses.add(ea.status)
     assert len(statuses) >= 2  # the frames exercise more than one path
