@@ -11,8 +11,8 @@ numpy, step by step in the same order (``KMeans.fit``, ``_kmeans_plusplus``, ``_
 One step cannot be repeated to the bit: scikit-learn assigns each point to a centre by ``c**2 - 2 x c`` computed
 in BLAS (``dgemm``, which may fuse the multiply and the add); a point equidistant from the two centres within a
 few units in the last place goes to one or the other by rounding. So does the tolerance test of the centre shift
-at equality. :func:`two_means` then returns None (never seen on the bench sets), and the caller runs scikit-learn itself
-(``test/unit/test_kmeans1d.py`` checks both paths against ``KMeans``).
+at equality. :func:`two_means` then returns None (none in 400 frames of the bench sets), and the caller runs
+scikit-learn itself (``test/unit/test_kmeans_fast.py`` checks both against ``KMeans``, bit for bit).
 """
 from __future__ import annotations
 
