@@ -3,8 +3,8 @@
 Only one horizontal band of the preprocessed mask is searched. The x coordinates of its white pixels
 are split into two clusters by scikit-learn's ``KMeans(n_clusters=2)`` (its algorithm and arithmetic run by
 :mod:`lane_following.detectors.kmeans1d` without its fixed cost per call: the same centroids, bit for bit); the
-mean of the two centroids is the lane centre. Extraneous white is filtered first: runs of white columns that are too narrow
-(speckle) or too wide (blobs, stop bars, glare) are dropped, and a row that is mostly white is
+mean of the two centroids is the lane centre. Extraneous white is filtered first: runs of white columns that
+are too narrow (speckle) or too wide (blobs, stop bars, glare) are dropped, and a row that is mostly white is
 ignored. When the centroids are closer than a minimum lane gap only one line is seen: it replaces the
 line on its side (relative to the previous centre) and the other line is kept from the previous frame,
 as in the REU node. With no white pixels at all, the previous centroids are reused (status HELD).
