@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Detector time per frame, this checkout against a git revision, in one process, interleaved.
 
-The old detector modules (``src/lane_following/detectors/<name>.py`` and ``common.py``) are read with
+The old detector modules (``src/lane_following/detectors/<name>.py`` and ``common.py``; for DeepLSD
+also ``deeplsd_net.py``, the network, so the old side runs the old network code) are read with
 ``git show REF:...`` into temporary modules; both versions get the same masks (this checkout's
 Preprocessor with the preset's ``preprocessor`` section) and alternate frame by frame, so machine load
 hits both alike. The preset comes from each side's own tree (``config/presets/SETTING/NAME.yaml``).
@@ -61,10 +62,32 @@ def old_detector(ref: str, name: str, setting: str) -> Any:
     # time) must get the old common.
     mine = package.common
     package.common = common  # type: ignore[attr-defined]
+    # DeepLSD's network module too: the old deeplsd.py must run the old network code (imported at the top
+    # of the module in older revisions, on first use through _net_module() in newer ones).
+    net_name = "lane_following.detectors.deeplsd_net"
+    swapped = None
+    if name == "deeplsd":
+        import lane_following.detectors.deeplsd_net  # noqa: F401
+
+        old_net = load_module(ref, "src/lane_following/detectors/deeplsd_net.py", "_ref_deeplsd_net")
+        swapped = (sys.modules[net_name], package.deeplsd_net)  # type: ignore[attr-defined]
+        sys.modules[net_name] = old_net
+        package.deeplsd_net = old_net  # type: ignore[attr-defined]
     try:
         mod = load_module(ref, "src/lane_following/detectors/%s.py" % name, "_ref_" + name)
     finally:
         package.common = mine  # type: ignore[attr-defined]
+        if swapped is not None:
+            sys.modules[net_name], package.deeplsd_net = swapped  # type: ignore[attr-defined]
+    if name == "deeplsd":
+        if hasattr(mod, "_net_module"):
+            mod._net_module = lambda: old_net  # type: ignore[attr-defined]
+        # The module's own path is "REF:path"; the weights are this checkout's file (checked equal below).
+        mod.PACKAGE_ROOT = type(mod.PACKAGE_ROOT)(ROOT)  # type: ignore[attr-defined]
+        mod.BUNDLED_WEIGHTS = mod.PACKAGE_ROOT / "models" / "deeplsd_lane_small.pt"  # type: ignore[attr-defined]
+        same = subprocess.run(["git", "-C", ROOT, "diff", "--quiet", ref, "--", "models/deeplsd_lane_small.pt"])
+        if same.returncode != 0:
+            print("(note: models/deeplsd_lane_small.pt differs from %s's; both sides use this checkout's)" % ref)
     cls = next(v for v in vars(mod).values()
                if isinstance(v, type) and getattr(v, "name", None) == name and v.__module__ == mod.__name__)
     mapping = {}
