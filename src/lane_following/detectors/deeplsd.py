@@ -410,48 +410,61 @@ def _merge_parallel(segs: np.ndarray, tol_px: float, angle_deg: float = 6.0) -> 
 
     Each segment, longest first, merges into the first kept segment that is parallel (within
     ``angle_deg``), within ``tol_px`` across and overlapping it along (to within ``tol_px``), which grows
-    to cover both; otherwise it is kept. The test against all kept segments is one vectorised step per
-    segment (a Python loop over pairs took ~40 % of DeepLSD's post-processing on a full frame).
+    to cover both; otherwise it is kept.  A kept segment only grows along its own line, so whether a
+    segment is parallel to it and near its line is decided by the segment that founded it: that test is
+    done for all pairs at once (with a margin for rounding), and the exact test, with the kept segment's
+    current extent, only against the kept segments that pass it (a Python loop over pairs took ~40 % of
+    DeepLSD's post-processing on a full frame; a vectorised test against all kept segments per segment
+    still took ~2.5 ms of the ~6).
     """
     n = len(segs)
     if n < 2:
         return segs
     segs = np.asarray(segs, np.float64)
-    order = np.argsort(-np.hypot(segs[:, 2] - segs[:, 0], segs[:, 3] - segs[:, 1]), kind="stable")
-    kept = np.empty((n, 4), np.float64)
-    count = 0
+    d = segs[:, 2:4] - segs[:, 0:2]
+    length = np.hypot(d[:, 0], d[:, 1])
+    order = np.argsort(-length, kind="stable")
     cos_tol = math.cos(math.radians(angle_deg))
-    for i in order:
-        s = segs[i]
-        v = s[2:4] - s[0:2]
-        lv = float(np.hypot(v[0], v[1]))
-        if lv < 1e-9 or count == 0:
-            kept[count] = s
-            count += 1
-            continue
-        a, b = kept[:count, 0:2], kept[:count, 2:4]
-        u = b - a
-        lu = np.hypot(u[:, 0], u[:, 1])
-        ok = lu >= 1e-9
-        u = u / np.where(ok, lu, 1.0)[:, None]
-        ok &= np.abs(u[:, 0] * v[0] + u[:, 1] * v[1]) / lv >= cos_tol
-        r1, r2 = s[0:2] - a, s[2:4] - a  # (K, 2) each: the segment's ends relative to each kept start
-        al1, al2 = r1[:, 0] * u[:, 0] + r1[:, 1] * u[:, 1], r2[:, 0] * u[:, 0] + r2[:, 1] * u[:, 1]
-        ac1, ac2 = np.abs(r1[:, 0] * u[:, 1] - r1[:, 1] * u[:, 0]), np.abs(r2[:, 0] * u[:, 1] - r2[:, 1] * u[:, 0])
-        amin, amax = np.minimum(al1, al2), np.maximum(al1, al2)
-        overlap = np.minimum(amax, lu) - np.maximum(amin, 0.0)
-        ok &= (np.maximum(ac1, ac2) <= tol_px) & (overlap > -tol_px)
-        hits = np.flatnonzero(ok)
-        if len(hits) == 0:
-            kept[count] = s
-            count += 1
-            continue
-        k = int(hits[0])
-        lo, hi = min(0.0, float(amin[k])), max(float(lu[k]), float(amax[k]))
-        ak, uk = kept[k, 0:2].copy(), u[k]
-        kept[k, 0:2] = ak + lo * uk
-        kept[k, 2:4] = ak + hi * uk
-    return kept[:count].copy()
+    # Candidate pairs [i, j]: segment i parallel to and within tol_px (plus a rounding margin) of j's line.
+    ok = length >= 1e-9
+    u = d / np.where(ok, length, 1.0)[:, None]
+    cos_ij = np.abs(d @ u.T) / np.where(ok, length, 1.0)[:, None]
+    r1 = segs[:, None, 0:2] - segs[None, :, 0:2]
+    r2 = segs[:, None, 2:4] - segs[None, :, 0:2]
+    ac1 = np.abs(r1[..., 0] * u[None, :, 1] - r1[..., 1] * u[None, :, 0])
+    ac2 = np.abs(r2[..., 0] * u[None, :, 1] - r2[..., 1] * u[None, :, 0])
+    cand = (cos_ij >= cos_tol - 1e-9) & (np.maximum(ac1, ac2) <= tol_px + 1e-6) & ok[:, None] & ok[None, :]
+    cand_lists = [np.flatnonzero(row).tolist() for row in cand]
+    kept = []  # type: List[List[float]]
+    kept_of = {}  # type: Dict[int, int]  # founding segment -> its index in kept
+    for i in order.tolist():
+        s = segs[i].tolist()
+        vx, vy = s[2] - s[0], s[3] - s[1]
+        lv = float(length[i])
+        hit = -1
+        if lv >= 1e-9 and kept:
+            for k in sorted(kept_of[j] for j in cand_lists[i] if j in kept_of):
+                ax, ay, bx, by = kept[k]
+                ux, uy = bx - ax, by - ay
+                lu = float(np.hypot(ux, uy))
+                if lu < 1e-9:
+                    continue
+                ux, uy = ux / lu, uy / lu
+                if abs(ux * vx + uy * vy) / lv < cos_tol:
+                    continue
+                r1x, r1y, r2x, r2y = s[0] - ax, s[1] - ay, s[2] - ax, s[3] - ay
+                al1, al2 = r1x * ux + r1y * uy, r2x * ux + r2y * uy
+                across = max(abs(r1x * uy - r1y * ux), abs(r2x * uy - r2y * ux))
+                amin, amax = min(al1, al2), max(al1, al2)
+                if across <= tol_px and min(amax, lu) - max(amin, 0.0) > -tol_px:
+                    hit = k
+                    lo, hi = min(0.0, amin), max(lu, amax)
+                    kept[k] = [ax + lo * ux, ay + lo * uy, ax + hi * ux, ay + hi * uy]
+                    break
+        if hit < 0:
+            kept_of[i] = len(kept)
+            kept.append(s)
+    return np.asarray(kept, np.float64).reshape(-1, 4)
 
 
 # --------------------------------------------------------------------------
