@@ -729,3 +729,29 @@ def test_merge_parallel_equals_the_pairwise_merge() -> None:
     merged = _merge_parallel(flanks, 1.5)
     assert len(merged) == 2  # the two flanks of the line at x = 0..1 became one, reaching 0..120
     assert merged[:, [1, 3]].max() == pytest.approx(120.0, abs=0.1)
+
+
+def test_dbscan_equals_scikit_learn() -> None:
+    from sklearn.cluster import DBSCAN
+
+    from lane_following.detectors import deeplsd
+
+    rng = np.random.default_rng(3)
+    for trial in range(150):
+        n = int(rng.integers(1, 300))
+        if trial % 3 == 0:  # integer points: distances exactly at eps
+            pts = rng.integers(0, 100, (n, 2)).astype(np.float64)
+        elif trial % 3 == 1:  # points along lines, as the detector samples them
+            ys = rng.uniform(0, 264, n)
+            pts = np.stack([rng.choice([100.0, 300.0, 500.0], n) + rng.uniform(-0.5, 0.5, n) * ys, ys], 1)
+        else:
+            pts = rng.uniform(0, 640, (n, 2)).astype(np.float32)
+        eps, min_samples = float(rng.choice([5.0, 10.0, 25.0])), int(rng.integers(1, 6))
+        want = DBSCAN(eps=eps, min_samples=min_samples, algorithm="ball_tree").fit_predict(pts)
+        got = deeplsd._dbscan(pts, eps, min_samples)
+        assert got.dtype == np.int64
+        np.testing.assert_array_equal(got, want, err_msg="trial %d" % trial)
+    assert len(deeplsd._dbscan(np.zeros((0, 2)), 25.0, 3)) == 0
+    big = rng.uniform(0, 640, (deeplsd.DBSCAN_MATRIX_MAX_POINTS + 1, 2))  # scikit-learn's own path
+    np.testing.assert_array_equal(deeplsd._dbscan(big, 25.0, 3), DBSCAN(eps=25.0, min_samples=3).fit_predict(big))
+
