@@ -755,3 +755,49 @@ def test_dbscan_equals_scikit_learn() -> None:
     big = rng.uniform(0, 640, (deeplsd.DBSCAN_MATRIX_MAX_POINTS + 1, 2))  # scikit-learn's own path
     np.testing.assert_array_equal(deeplsd._dbscan(big, 25.0, 3), DBSCAN(eps=25.0, min_samples=3).fit_predict(big))
 
+
+@pytest.mark.parametrize("shape", [(120, 160), (66, 160), (33, 41)])
+def test_fused_net_equals_the_net(shape) -> None:
+    from lane_following.detectors.deeplsd import inference_net
+    from lane_following.detectors.deeplsd_net import FusedDeepLSDNet, build_net, fuse_for_inference
+
+    net = load_model("")[0]
+    other = build_net(NetArch((8, 16, 32, 64), 8), seed=1).eval()
+    with torch.no_grad():  # batch norms that are not the identity (a fresh network's are)
+        for m in other.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-1, 1)
+                m.running_var.uniform_(0.5, 2)
+                m.weight.uniform_(0.5, 2)
+                m.bias.uniform_(-1, 1)
+    x = torch.from_numpy(np.random.default_rng(0).random((2, 1) + shape, dtype=np.float32))
+    for source in (net, other):
+        fused = fuse_for_inference(source)
+        with torch.no_grad():
+            want = source(x)
+            got = fused(x)
+        for w, g in zip(want, got):
+            assert g.shape == w.shape and g.dtype == torch.float32
+            # float rounding only (another summation order); a wrong fold or a swapped head is off by ~0.1-1
+            torch.testing.assert_close(g, w, rtol=1e-5, atol=5e-5)
+        assert not any(p.requires_grad for p in fused.parameters())
+    assert isinstance(inference_net(net), FusedDeepLSDNet) and inference_net(net) is inference_net(net)
+    assert inference_net(fused) is fused  # anything but a DeepLSDNet runs as given
+    # The source network is left as it was (training and checkpoints use it).
+    assert isinstance(net.df_head[5], torch.nn.BatchNorm2d) and net.backbone.block1[0].weight.is_contiguous()
+
+
+def test_detector_fields_equal_the_unfused_network() -> None:
+    det = DeepLsdDetector(DeepLsdConfig())
+    gray = as_gray_frame()
+    fields = det.predict_fields(gray)
+    small = cv2.resize(gray, (fields.df.shape[1], fields.df.shape[0]), interpolation=cv2.INTER_AREA)
+    with torch.no_grad():
+        _, df, ll = det.net(torch.from_numpy(small.astype(np.float32) / np.float32(255.0))[None, None])
+    np.testing.assert_allclose(fields.df, df[0].numpy(), rtol=0, atol=5e-5)  # px
+    np.testing.assert_allclose(fields.line_level, ll[0].numpy(), rtol=0, atol=5e-5)  # rad
+
+
+def as_gray_frame() -> np.ndarray:
+    frame = synth.render_road(synth.make_scene_set(1, seed=0)[0]).image
+    return np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)[ROI_TOP:])

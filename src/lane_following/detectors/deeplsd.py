@@ -245,6 +245,25 @@ def load_model(weights: str = "") -> Tuple[DeepLSDNet, Dict[str, object]]:
         return hit
 
 
+_FUSED = {}  # type: Dict[int, Tuple[Any, Any]]  # id(net) -> (net, its FusedDeepLSDNet)
+
+
+def inference_net(net: Any) -> Any:
+    """The network that :meth:`DeepLsdDetector.predict_fields` runs for ``net``: its
+    :class:`~lane_following.detectors.deeplsd_net.FusedDeepLSDNet` (the same fields to float rounding,
+    faster on a CPU), made once per network object and cached with it; any other module is run as given.
+    """
+    mod = _net_module()
+    if not isinstance(net, mod.DeepLSDNet):
+        return net
+    with _CACHE_LOCK:
+        hit = _FUSED.get(id(net))
+        if hit is None or hit[0] is not net:
+            hit = (net, mod.fuse_for_inference(net))
+            _FUSED[id(net)] = hit
+        return hit[1]
+
+
 # --------------------------------------------------------------------------
 # Fields -> segments
 # --------------------------------------------------------------------------
@@ -706,8 +725,8 @@ class DeepLsdDetector(LaneDetector):
         x = torch.from_numpy(np.ascontiguousarray(small, dtype=np.float32) / np.float32(255.0))[None, None]
         if cfg.flip_average:
             x = torch.cat([x, torch.flip(x, dims=[3])], dim=0)
-        net = self.net
-        with torch.no_grad():
+        net = inference_net(self.net)
+        with torch.inference_mode():
             _, df_t, ll_t = net(x)
         df = df_t.numpy()
         ll = ll_t.numpy()

@@ -179,6 +179,79 @@ class DeepLSDNet(nn.Module):
         return df_norm, self.denormalize_df(df_norm), line_level
 
 
+class FusedDeepLSDNet(nn.Module):
+    """Inference-only form of a :class:`DeepLSDNet`: the same function, laid out for a CPU.
+
+    Made by :func:`fuse_for_inference`; nothing is retrained or approximated (the outputs equal the source
+    network's to float rounding, ~1e-5: test ``test_fused_net_equals_the_net``):
+
+    - every tensor after the first convolution is ``channels_last`` (NHWC): oneDNN's kernels for these
+      few channels and the average pooling are faster on it (the first convolution, one input channel,
+      is ten times slower on it, so it runs NCHW and its output is converted);
+    - each head's last batch norm is folded into the 1x1 convolution after it (no padding there, so the
+      fold is exact: ``w' = w * gamma / sqrt(var + eps)``, ``b' = b + w . (beta - mean * gamma / sqrt(var
+      + eps))``).  The other batch norms follow a ReLU and precede a padded 3x3 convolution, whose zero
+      padding a folded shift would change at the border, so they stay.
+
+    Measured on the 2-core machine, one thread, 160x120 net input: 16.1 -> 12.8 ms (load 9.9).  Merging the
+    two heads into one convolution of twice the width was slower there (oneDNN split the grouped
+    convolutions back into one call per group, and batch norm and ReLU on 16 NHWC channels were slow).
+
+    ``forward`` is that of :class:`DeepLSDNet` (the same input and the same three outputs).
+    """
+
+    def __init__(self, net: "DeepLSDNet") -> None:
+        super().__init__()
+        import copy
+
+        self.arch = net.arch
+        self.backbone = copy.deepcopy(net.backbone)
+        self.df_head = _fold_last_bn(copy.deepcopy(net.df_head))
+        self.angle_head = _fold_last_bn(copy.deepcopy(net.angle_head))
+        self.eval()
+        first = self.backbone.block1[0]
+        self.to(memory_format=torch.channels_last)
+        self.first = copy.deepcopy(first).to(memory_format=torch.contiguous_format)
+        for p in self.parameters():
+            p.requires_grad_(False)
+
+    def _backbone(self, image: torch.Tensor) -> torch.Tensor:
+        b = self.backbone
+        f1 = b.block1[1:](self.first(image.contiguous()).contiguous(memory_format=torch.channels_last))
+        f2 = b.block2(b.pool(f1))
+        f3 = b.block3(b.pool(f2))
+        out = b.deblock4(b.block4(b.pool(f3)))
+        for deblock, feat in ((b.deblock3, f3), (b.deblock2, f2), (b.deblock1, f1)):
+            up = F.interpolate(out, size=feat.shape[2:4], mode="bilinear", align_corners=False)
+            out = deblock(torch.cat([up, feat], dim=1))
+        return out
+
+    def forward(self, image: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        base = self._backbone(image)
+        df_norm = self.df_head(base).squeeze(1).contiguous()
+        line_level = self.angle_head(base).squeeze(1).contiguous() * math.pi
+        return df_norm, torch.exp(-df_norm) * self.arch.line_neighborhood, line_level
+
+
+def _fold_last_bn(head: nn.Sequential) -> nn.Sequential:
+    """``head`` (:func:`_head`'s layout) with its BatchNorm at index 5 folded into the 1x1 conv at 6."""
+    bn, conv = head[5], head[6]
+    if not (isinstance(bn, nn.BatchNorm2d) and isinstance(conv, nn.Conv2d) and conv.kernel_size == (1, 1)):
+        raise CheckpointError("unexpected DeepLSD head layout; cannot fold its batch norm")
+    with torch.no_grad():
+        scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+        shift = bn.bias - bn.running_mean * scale
+        w = conv.weight.clone()  # (out, in, 1, 1)
+        conv.bias.copy_(conv.bias + (w[:, :, 0, 0] * shift[None, :]).sum(dim=1))
+        conv.weight.copy_(w * scale[None, :, None, None])
+    return nn.Sequential(*list(head[:5]), conv, *list(head[7:]))
+
+
+def fuse_for_inference(net: "DeepLSDNet") -> FusedDeepLSDNet:
+    """The :class:`FusedDeepLSDNet` of ``net`` (eval mode, no gradients; ``net`` itself is left as it is)."""
+    return FusedDeepLSDNet(net)
+
+
 def build_net(arch: NetArch = SMALL_ARCH, seed: Optional[int] = None) -> DeepLSDNet:
     """A freshly initialised network; ``seed`` makes the initial weights reproducible."""
     if seed is not None:
