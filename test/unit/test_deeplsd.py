@@ -752,8 +752,9 @@ def test_dbscan_equals_scikit_learn() -> None:
         assert got.dtype == np.int64
         np.testing.assert_array_equal(got, want, err_msg="trial %d" % trial)
     assert len(deeplsd._dbscan(np.zeros((0, 2)), 25.0, 3)) == 0
-    big = rng.uniform(0, 640, (deeplsd.DBSCAN_MATRIX_MAX_POINTS + 1, 2))  # scikit-learn's own path
+    big = rng.uniform(0, 640, (2000, 2))  # max_points' default
     np.testing.assert_array_equal(deeplsd._dbscan(big, 25.0, 3), DBSCAN(eps=25.0, min_samples=3).fit_predict(big))
+    assert (deeplsd._dbscan(np.array([[0.0, 0.0], [100.0, 0.0]]), 25.0, 2) == -1).all()  # all noise
 
 
 @pytest.mark.parametrize("shape", [(120, 160), (66, 160), (33, 41)])

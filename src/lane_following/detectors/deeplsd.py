@@ -873,53 +873,47 @@ class DeepLsdDetector(LaneDetector):
         return self.lane_from_fields(self.predict_fields(image), image, debug)
 
 
-#: Up to this many points :func:`_dbscan` finds the neighbours with one distance matrix (8 bytes a pair)
-#: instead of scikit-learn's ball tree, whose call overhead was most of its 1.2-1.4 ms on 150-300 points.
-DBSCAN_MATRIX_MAX_POINTS = 1024
-
-
 def _dbscan(points: np.ndarray, eps: float, min_samples: int) -> np.ndarray:
     """DBSCAN labels ``(M,) int64`` (-1 = noise) of ``(M, 2)`` points (paper section VI-4).
 
     The labels are scikit-learn's ``DBSCAN(eps, min_samples).fit_predict`` (test
-    ``test_dbscan_equals_scikit_learn``): neighbours are the points within ``eps`` (itself included), core
-    points have at least ``min_samples``; scikit-learn grows the clusters from the core points in index
-    order, so a cluster is a connected set of core points, numbered by its lowest index, and a border
-    point (not core, a core neighbour) joins the lowest-numbered cluster among its core neighbours.
-    Beyond :data:`DBSCAN_MATRIX_MAX_POINTS` points scikit-learn's own DBSCAN runs.
+    ``test_dbscan_equals_scikit_learn``), about half its time (0.7 against 1.6 ms for 300 points: its
+    input checks and estimator machinery were most of it).  Neighbours are the pairs within ``eps``
+    (scipy's k-d tree), core points have at least ``min_samples`` neighbours, themselves included.
+    scikit-learn grows the clusters from the core points in index order, so a cluster is a connected
+    set of core points, numbered in the order of its lowest index, and a border point (not core, with a
+    core neighbour) joins the lowest-numbered cluster among its core neighbours.
     """
     m = len(points)
     if m == 0:
         return np.zeros(0, np.int64)
-    if m > DBSCAN_MATRIX_MAX_POINTS:
-        from sklearn.cluster import DBSCAN
-
-        db = DBSCAN(eps=float(eps), min_samples=int(min_samples), algorithm="ball_tree")
-        with common.sklearn_single_thread():
-            return db.fit_predict(points).astype(np.int64)
-    from scipy.sparse import csr_matrix
+    from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
     p = np.asarray(points, np.float64)
-    dx = p[:, None, 0] - p[None, :, 0]
-    dy = p[:, None, 1] - p[None, :, 1]
-    near = dx * dx + dy * dy <= float(eps) * float(eps)
-    core = near.sum(axis=1) >= int(min_samples)
+    pairs = cKDTree(p).query_pairs(float(eps), output_type="ndarray")
+    i, j = pairs[:, 0], pairs[:, 1]
+    core = np.bincount(i, minlength=m) + np.bincount(j, minlength=m) + 1 >= int(min_samples)
     labels = np.full(m, -1, np.int64)
     core_idx = np.flatnonzero(core)
     if len(core_idx) == 0:
         return labels
-    _, comp = connected_components(csr_matrix(near[np.ix_(core_idx, core_idx)]), directed=False)
-    # Number the components by their lowest core index (core_idx is ascending: first occurrence).
-    _, first = np.unique(comp, return_index=True)
-    rank = np.empty(len(first), np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    both = core[i] & core[j]
+    graph = coo_matrix((np.ones(int(both.sum()), np.int8), (i[both], j[both])), shape=(m, m))
+    comp = connected_components(graph, directed=False)[1][core_idx]
+    _, first = np.unique(comp, return_index=True)  # core_idx ascends: each component's lowest core point
+    rank = np.zeros(int(comp.max()) + 1, np.int64)
+    rank[comp[np.sort(first)]] = np.arange(len(first))
     labels[core_idx] = rank[comp]
-    border = np.flatnonzero(~core)
+    to_i, to_j = core[j] & ~core[i], core[i] & ~core[j]  # border point i with core neighbour j, and j with i
+    border = np.concatenate([i[to_i], j[to_j]])
     if len(border):
-        big = np.int64(m)
-        lab = np.where(near[np.ix_(border, core_idx)], labels[core_idx][None, :], big).min(axis=1)
-        labels[border] = np.where(lab < big, lab, -1)
+        none = np.iinfo(np.int64).max
+        lowest = np.full(m, none, np.int64)
+        np.minimum.at(lowest, border, np.concatenate([labels[j[to_i]], labels[i[to_j]]]))
+        hit = lowest < none
+        labels[hit] = lowest[hit]
     return labels
 
 
