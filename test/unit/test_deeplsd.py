@@ -673,9 +673,12 @@ def test_cli_train_and_bench(tmp_path, capsys) -> None:
 
     out = tmp_path / "m.pt"
     assert main(["train-deeplsd", "--steps", "2", "--batch", "1", "--width", "32", "--height", "24",
-                 "--crop-width", "0", "--crop-height", "0", "--out", str(out)]) == 0
+                 "--crop-width", "0", "--crop-height", "0", "--out", str(out), "--sizes", "4", "4", "8", "8",
+                 "--head-channels", "4"]) == 0
     net, meta = load_checkpoint(str(out))
+    assert net.arch.sizes == (4, 4, 8, 8) and net.arch.head_channels == 4
     assert meta["command"].startswith("lanefollow train-deeplsd --steps 2")
+    assert meta["command"].endswith("--sizes 4 4 8 8 --head-channels 4")
     assert main(["bench-deeplsd", "--frames", "1"]) == 0
     text = capsys.readouterr().out
     assert "p50_ms" in text and "640x480 full frame" in text and "ROI rows 216-480" in text

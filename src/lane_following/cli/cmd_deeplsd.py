@@ -37,6 +37,10 @@ def register(subparsers) -> None:
     p.add_argument("--crop-width", type=nonneg_int, default=128,
                    help="random crop of each batch (px, 0 = whole frame; default: %(default)s)")
     p.add_argument("--crop-height", type=nonneg_int, default=96, help="random crop height (px, default: %(default)s)")
+    p.add_argument("--sizes", type=positive_int, nargs=4, default=[8, 16, 32, 64], metavar="C",
+                   help="encoder channel widths of block1..block4 (default: %(default)s, the bundled model's)")
+    p.add_argument("--head-channels", type=positive_int, default=8,
+                   help="hidden width of the two heads (default: %(default)s)")
     p.add_argument("--every", type=positive_int, default=100,
                    help="print the losses every N steps (default: %(default)s)")
     p.set_defaults(func=run_train)
@@ -69,7 +73,7 @@ def run_train(args: argparse.Namespace) -> int:
 
     cfg = TrainConfig(steps=args.steps, batch=args.batch, width=args.width, height=args.height,
                       crop_width=args.crop_width, crop_height=args.crop_height, lr=args.lr, seed=args.seed,
-                      threads=args.threads)
+                      threads=args.threads, sizes=tuple(args.sizes), head_channels=args.head_channels)
     out = Path(args.out)
     if not out.parent.is_dir():
         raise OSError("output folder %s does not exist" % out.parent)
@@ -81,9 +85,11 @@ def run_train(args: argparse.Namespace) -> int:
                  losses["seconds"]), flush=True)
 
     net, meta = train(cfg, progress, max(1, args.every))
-    keys = ("steps", "seed", "batch", "lr", "threads", "width", "height", "crop_width", "crop_height")
+    keys = ("steps", "seed", "batch", "lr", "threads", "width", "height", "crop_width", "crop_height", "sizes",
+            "head_channels")
     meta["command"] = "lanefollow train-deeplsd " + " ".join(
-        "--%s %s" % (k.replace("_", "-"), getattr(args, k)) for k in keys)
+        "--%s %s" % (k.replace("_", "-"), " ".join(map(str, v)) if isinstance(v, (list, tuple)) else v)
+        for k, v in ((k, getattr(args, k)) for k in keys))
     save_checkpoint(str(out), net, meta)
     print("wrote %s (%.0f kB) in %.0f s" % (out, out.stat().st_size / 1024.0, meta["train_seconds"]))
     return 0
