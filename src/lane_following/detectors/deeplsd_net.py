@@ -212,6 +212,12 @@ class FusedDeepLSDNet(nn.Module):
         first = self.backbone.block1[0]
         self.to(memory_format=torch.channels_last)
         self.first = copy.deepcopy(first).to(memory_format=torch.contiguous_format)
+        if hasattr(torch, "mkldnn_convolution"):
+            for seq in [self.df_head, self.angle_head] + [m for m in self.backbone.modules()
+                                                          if isinstance(m, nn.Sequential)]:
+                for i, m in enumerate(seq):
+                    if isinstance(m, nn.Conv2d) and m.kernel_size == (3, 3) and m.in_channels > 1:
+                        seq[i] = _OneDnnConv3x3(m)
         for p in self.parameters():
             p.requires_grad_(False)
 
@@ -231,6 +237,26 @@ class FusedDeepLSDNet(nn.Module):
         df_norm = self.df_head(base).squeeze(1).contiguous()
         line_level = self.angle_head(base).squeeze(1).contiguous() * math.pi
         return df_norm, torch.exp(-df_norm) * self.arch.line_neighborhood, line_level
+
+
+class _OneDnnConv3x3(nn.Module):
+    """A 3x3, stride 1, padding 1 convolution always run by oneDNN.
+
+    For a batch of one, torch hands a 3x3 convolution whose input has at most 20480 elements to its own
+    im2col kernel ("for some case, native is faster"): with the network input 160x66 that is every layer
+    from 33x80 down, 15-35 % slower than oneDNN's on this CPU.
+    """
+
+    def __init__(self, conv: nn.Conv2d) -> None:
+        super().__init__()
+        if conv.kernel_size != (3, 3) or conv.stride != (1, 1) or conv.padding != (1, 1) or conv.groups != 1 \
+                or conv.dilation != (1, 1) or conv.bias is None:
+            raise CheckpointError("unexpected convolution layout: %r" % conv)
+        self.weight = conv.weight
+        self.bias = conv.bias
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.mkldnn_convolution(x, self.weight, self.bias, [1, 1], [1, 1], [1, 1], 1)
 
 
 def _fold_last_bn(head: nn.Sequential) -> nn.Sequential:
