@@ -98,9 +98,12 @@ def old_detector(ref: str, name: str, setting: str) -> Any:
     return cls(cls.Config.from_mapping(mapping, strict=True))
 
 
-def new_detector(name: str, setting: str) -> Any:
+def new_detector(name: str, setting: str, deeplsd_weights: str = "") -> Any:
     preset = load_preset(name, setting) if setting != "defaults" else {}
-    return create(name, section_config(preset, "lane_detector", name))
+    cfg = section_config(preset, "lane_detector", name)
+    if name == "deeplsd" and deeplsd_weights:
+        cfg = cfg.replace(weights=deeplsd_weights)
+    return create(name, cfg)
 
 
 def masks_for(name: str, setting: str, frames: List[np.ndarray], full_gray: bool = False) -> List[np.ndarray]:
@@ -152,6 +155,8 @@ def main() -> int:
     ap.add_argument("--ref", default="main", help="git revision of the old code (default main)")
     ap.add_argument("--frames", type=int, default=600, help="frames per version and row (default 600)")
     ap.add_argument("--algorithms", nargs="+", default=["dbscan", "largest_contour", "kmeans", "lsrl"])
+    ap.add_argument("--deeplsd-weights", default="",
+                    help="weights file of the new side's DeepLSD (default: its cfg's, the bundled model)")
     ap.add_argument("--data", default=os.environ.get("LANE_FOLLOWING_DATA", os.path.join(ROOT, "..", "shared", "data")))
     args = ap.parse_args()
     if "deeplsd" in args.algorithms:
@@ -171,6 +176,8 @@ def main() -> int:
     sets.append(("synthetic 640x480", "defaults", [render_road(s).image for s in make_scene_set(56, seed=0)]))
     rev = subprocess.run(["git", "-C", ROOT, "rev-parse", "--short", args.ref], capture_output=True, text=True,
                          check=True).stdout.strip()
+    if args.deeplsd_weights:
+        print("new DeepLSD weights: %s" % args.deeplsd_weights)
     print("old = %s (%s), new = this checkout; %d frames each, interleaved; load average at start %s, %d CPUs"
           % (args.ref, rev, args.frames, "/".join("%.2f" % v for v in os.getloadavg()), os.cpu_count() or 0))
     print("%-20s %-9s %-16s %9s %9s %9s %9s %7s %9s %9s %7s %8s %6s"
@@ -184,7 +191,7 @@ def main() -> int:
             if name == "deeplsd":
                 variants = [(" ROI", False), (" full", True)]
             for suffix, full in variants:
-                old, new = old_detector(args.ref, name, setting), new_detector(name, setting)
+                old, new = old_detector(args.ref, name, setting), new_detector(name, setting, args.deeplsd_weights)
                 inputs = masks_for(name, setting, frames, full_gray=full)
                 (wo, wn, co, cn), agree = interleaved(old, new, inputs, args.frames)
                 p = [float(np.percentile(v, q)) for v in (wo, wn) for q in (50, 99)]

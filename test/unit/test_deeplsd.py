@@ -763,7 +763,7 @@ def test_dbscan_equals_scikit_learn() -> None:
 @pytest.mark.parametrize("shape", [(120, 160), (66, 160), (33, 41)])
 def test_fused_net_equals_the_net(shape) -> None:
     from lane_following.detectors.deeplsd import inference_net
-    from lane_following.detectors.deeplsd_net import FusedDeepLSDNet, build_net, fuse_for_inference
+    from lane_following.detectors.deeplsd_net import build_net, freeze_for_inference, fuse_for_inference
 
     net = load_model("")[0]
     other = build_net(NetArch((8, 16, 32, 64), 8), seed=1).eval()
@@ -777,18 +777,39 @@ def test_fused_net_equals_the_net(shape) -> None:
     x = torch.from_numpy(np.random.default_rng(0).random((2, 1) + shape, dtype=np.float32))
     for source in (net, other):
         fused = fuse_for_inference(source)
-        with torch.no_grad():
+        frozen = freeze_for_inference(fused)  # traced on a 24x40 probe, run here on other sizes
+        assert frozen is not fused  # this torch can trace it (else the eager network runs, also tested)
+        with torch.inference_mode():
             want = source(x)
-            got = fused(x)
-        for w, g in zip(want, got):
-            assert g.shape == w.shape and g.dtype == torch.float32
+            got, got_frozen = fused(x), frozen(x)
+        for w, g, f in zip(want, got, got_frozen):
+            assert g.shape == w.shape == f.shape and g.dtype == f.dtype == torch.float32
             # float rounding only (another summation order); a wrong fold or a swapped head is off by ~0.1-1
             torch.testing.assert_close(g, w, rtol=1e-5, atol=5e-5)
+            torch.testing.assert_close(f, w, rtol=1e-5, atol=5e-5)
         assert not any(p.requires_grad for p in fused.parameters())
-    assert isinstance(inference_net(net), FusedDeepLSDNet) and inference_net(net) is inference_net(net)
+    assert inference_net(net) is inference_net(net) is not net  # made once per network
     assert inference_net(fused) is fused  # anything but a DeepLSDNet runs as given
     # The source network is left as it was (training and checkpoints use it).
     assert isinstance(net.df_head[5], torch.nn.BatchNorm2d) and net.backbone.block1[0].weight.is_contiguous()
+
+
+def test_freeze_for_inference_falls_back_to_the_eager_network() -> None:
+    from lane_following.detectors.deeplsd_net import freeze_for_inference
+
+    class Untraceable(torch.nn.Module):
+        def forward(self, x):
+            return {"not": "a tensor"}  # trace refuses a dict of strings
+
+    class Disagrees(torch.nn.Module):
+        calls = 0
+
+        def forward(self, x):
+            Disagrees.calls += 1
+            return (x * Disagrees.calls,)  # a trace that does not reproduce the module
+
+    for module in (Untraceable(), Disagrees()):
+        assert freeze_for_inference(module) is module
 
 
 def test_detector_fields_equal_the_unfused_network() -> None:

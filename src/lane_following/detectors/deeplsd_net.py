@@ -278,6 +278,31 @@ def fuse_for_inference(net: "DeepLSDNet") -> FusedDeepLSDNet:
     return FusedDeepLSDNet(net)
 
 
+def freeze_for_inference(fused: nn.Module, check_tol: float = 1e-4) -> Any:
+    """``fused`` traced and frozen by TorchScript (``torch.jit.trace`` + ``torch.jit.freeze``), or ``fused``.
+
+    The frozen graph has the weights as constants and no Python module calls: 14-21 % less time than the
+    eager fused network on this CPU (one thread, load 15: 15.3 -> 13.2 ms at 160x120, 10.4 -> 8.2 ms at
+    160x66).  The trace holds no input size (the upsampling sizes are traced as size lookups), so it runs
+    on any input; it is checked against ``fused`` on a probe input, and ``fused`` itself is returned where
+    tracing fails, the results differ by more than ``check_tol``, or this torch has no TorchScript (it is
+    deprecated from torch 2.10 on: its warnings are silenced here).
+    """
+    import warnings
+
+    probe = torch.rand((1, 1, 24, 40), generator=torch.Generator().manual_seed(0))
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")
+            frozen = torch.jit.freeze(torch.jit.trace(fused, probe, check_trace=False))
+            want, got = fused(probe), frozen(probe)
+        if all(float((w - g).abs().max()) <= check_tol for w, g in zip(want, got)):
+            return frozen
+    except Exception:  # noqa: BLE001 - any failure to trace or freeze: run the eager network
+        pass
+    return fused
+
+
 def build_net(arch: NetArch = SMALL_ARCH, seed: Optional[int] = None) -> DeepLSDNet:
     """A freshly initialised network; ``seed`` makes the initial weights reproducible."""
     if seed is not None:
