@@ -54,7 +54,10 @@ slow part) and :meth:`DeepLsdDetector.lane_from_fields`.
 
 The network is loaded once per weights file and cached process-wide
 (:func:`load_model`); inference is deterministic on the CPU (eval mode, no
-dropout, ``torch.no_grad``).  The paper used the authors' released weights;
+dropout, ``torch.inference_mode``) and runs a copy of the network laid out for
+the CPU (:func:`inference_net`: channels-last tensors, a batch norm folded,
+oneDNN convolutions, frozen by TorchScript), whose fields equal the network's
+to float rounding.  The paper used the authors' released weights;
 pointing ``weights`` at ``deeplsd_md.tar`` loads them (see
 :mod:`~lane_following.detectors.deeplsd_net` for the assumptions), but they
 are large for a CPU: use ``input_scale`` <= 0.25 with them.
