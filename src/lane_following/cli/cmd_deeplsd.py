@@ -37,10 +37,10 @@ def register(subparsers) -> None:
     p.add_argument("--crop-width", type=nonneg_int, default=128,
                    help="random crop of each batch (px, 0 = whole frame; default: %(default)s)")
     p.add_argument("--crop-height", type=nonneg_int, default=96, help="random crop height (px, default: %(default)s)")
-    p.add_argument("--sizes", type=positive_int, nargs=4, default=[8, 16, 32, 64], metavar="C",
+    p.add_argument("--sizes", type=positive_int, nargs=4, default=[4, 8, 16, 32], metavar="C",
                    help="encoder channel widths of block1..block4 (default: %(default)s, the bundled model's)")
-    p.add_argument("--head-channels", type=positive_int, default=8,
-                   help="hidden width of the two heads (default: %(default)s)")
+    p.add_argument("--head-channels", type=positive_int, default=4,
+                   help="hidden width of the two heads (default: %(default)s, the bundled model's)")
     p.add_argument("--every", type=positive_int, default=100,
                    help="print the losses every N steps (default: %(default)s)")
     p.set_defaults(func=run_train)

@@ -60,8 +60,10 @@ import torch.nn.functional as F
 LINE_NEIGHBORHOOD = 5.0  # px: the released models' df saturation distance
 OFFICIAL_SIZES = (64, 128, 256, 512)
 OFFICIAL_HEAD = 64
-SMALL_SIZES = (8, 16, 32, 64)
-SMALL_HEAD = 8
+#: The bundled model's widths.  It was (8, 16, 32, 64) with 8-wide heads until this narrower one, trained by the
+#: same recipe, scored within 0.01 of it on ``lanefollow bench-deeplsd`` in 0.6x the network time (README).
+SMALL_SIZES = (4, 8, 16, 32)
+SMALL_HEAD = 4
 
 
 class CheckpointError(ValueError):
