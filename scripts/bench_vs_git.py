@@ -2,7 +2,8 @@
 """Detector time per frame, this checkout against a git revision, in one process, interleaved.
 
 The old detector modules (``src/lane_following/detectors/<name>.py`` and ``common.py``; for DeepLSD
-also ``deeplsd_net.py``, the network, so the old side runs the old network code) are read with
+also ``deeplsd_net.py``, the network, and the bundled model ``models/deeplsd_lane_small.pt``, so the old side
+runs the old network code on the old weights) are read with
 ``git show REF:...`` into temporary modules; both versions get the same masks (this checkout's
 Preprocessor with the preset's ``preprocessor`` section) and alternate frame by frame, so machine load
 hits both alike. The preset comes from each side's own tree (``config/presets/SETTING/NAME.yaml``).
@@ -18,13 +19,15 @@ preprocessor's 640x264 ROI, one torch thread.
 from __future__ import annotations
 
 import argparse
+import atexit
 import glob
 import os
 import subprocess
 import sys
+import tempfile
 import time
 import types
-from typing import Any, List, Tuple
+from typing import Any, Dict, List, Tuple
 
 import numpy as np
 
@@ -51,6 +54,22 @@ def load_module(ref: str, path: str, name: str) -> types.ModuleType:
     # Not registered: the registry keeps this checkout's classes.
     exec(compile(git_show(ref, path).replace("@register\n", ""), mod.__file__, "exec"), mod.__dict__)
     return mod
+
+
+_REF_WEIGHTS: Dict[str, str] = {}
+
+
+def ref_weights(ref: str) -> str:
+    """REF's ``models/deeplsd_lane_small.pt``, written once to a temporary file (removed at exit)."""
+    if ref not in _REF_WEIGHTS:
+        data = subprocess.run(["git", "-C", ROOT, "show", "%s:models/deeplsd_lane_small.pt" % ref], check=True,
+                              capture_output=True).stdout
+        fd, path = tempfile.mkstemp(suffix=".pt", prefix="bench_vs_git_")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        atexit.register(os.unlink, path)
+        _REF_WEIGHTS[ref] = path
+    return _REF_WEIGHTS[ref]
 
 
 def old_detector(ref: str, name: str, setting: str) -> Any:
@@ -82,12 +101,9 @@ def old_detector(ref: str, name: str, setting: str) -> Any:
     if name == "deeplsd":
         if hasattr(mod, "_net_module"):
             mod._net_module = lambda: old_net  # type: ignore[attr-defined]
-        # The module's own path is "REF:path"; the weights are this checkout's file (checked equal below).
+        # The module's own path is "REF:path": its bundled model is REF's file, written to a temporary file.
         mod.PACKAGE_ROOT = type(mod.PACKAGE_ROOT)(ROOT)  # type: ignore[attr-defined]
-        mod.BUNDLED_WEIGHTS = mod.PACKAGE_ROOT / "models" / "deeplsd_lane_small.pt"  # type: ignore[attr-defined]
-        same = subprocess.run(["git", "-C", ROOT, "diff", "--quiet", ref, "--", "models/deeplsd_lane_small.pt"])
-        if same.returncode != 0:
-            print("(note: models/deeplsd_lane_small.pt differs from %s's; both sides use this checkout's)" % ref)
+        mod.BUNDLED_WEIGHTS = type(mod.PACKAGE_ROOT)(ref_weights(ref))  # type: ignore[attr-defined]
     cls = next(v for v in vars(mod).values()
                if isinstance(v, type) and getattr(v, "name", None) == name and v.__module__ == mod.__name__)
     mapping = {}
