@@ -406,9 +406,11 @@ def _onto_crest(segs: np.ndarray, df: np.ndarray, tau: float, n: int = 9) -> np.
     nrm = np.stack([-d[:, 1], d[:, 0]], axis=1) / length[:, None]
     t = np.linspace(0.2, 0.8, n)[None, :, None]
     pts = p1[:, None, :] + t * d[:, None, :]  # (N, n, 2), away from the ends, whose df is not lateral
-    on = _bilinear(df, pts[..., 0], pts[..., 1])
-    plus = _bilinear(df, pts[..., 0] + 0.5 * nrm[:, None, 0], pts[..., 1] + 0.5 * nrm[:, None, 1]).mean(axis=1)
-    minus = _bilinear(df, pts[..., 0] - 0.5 * nrm[:, None, 0], pts[..., 1] - 0.5 * nrm[:, None, 1]).mean(axis=1)
+    # On the segment, half a pixel to its normal's side and to the other side: one sampling call.
+    xs = np.stack([pts[..., 0], pts[..., 0] + 0.5 * nrm[:, None, 0], pts[..., 0] - 0.5 * nrm[:, None, 0]])
+    ys = np.stack([pts[..., 1], pts[..., 1] + 0.5 * nrm[:, None, 1], pts[..., 1] - 0.5 * nrm[:, None, 1]])
+    on, plus, minus = _bilinear(df, xs, ys)
+    plus, minus = plus.mean(axis=1), minus.mean(axis=1)
     shift = np.minimum(np.median(on, axis=1), tau) * np.where(plus < minus, 1.0, -1.0)
     off = nrm * shift[:, None]
     return np.concatenate([p1 + off, p2 + off], axis=1)
