@@ -826,3 +826,53 @@ def test_detector_fields_equal_the_unfused_network() -> None:
 def as_gray_frame() -> np.ndarray:
     frame = synth.render_road(synth.make_scene_set(1, seed=0)[0]).image
     return np.ascontiguousarray(cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)[ROI_TOP:])
+
+
+def test_fastest_per_shape_times_each_candidate_then_runs_the_fastest() -> None:
+    import time
+
+    from lane_following.detectors.deeplsd_net import FastestPerShape
+
+    calls = []
+
+    def busy(seconds, tag, factor):
+        def run(x):
+            calls.append(tag)
+            end = time.thread_time() + seconds
+            while time.thread_time() < end:
+                pass
+            return x * factor
+        return run
+
+    tuned = FastestPerShape([busy(0.004, "slow", 2.0), busy(0.0005, "fast", 3.0)], trials=3, warm=1)
+    x = torch.ones(1, 1, 4, 6)
+    assert torch.equal(tuned(x), x * 3.0)  # the first call already returns the chosen one's result
+    assert calls == ["slow", "fast"] * 4 + ["fast"]  # 1 warm + 3 timed calls each, in turn
+    assert tuned.choice == {(1, 1, 4, 6): 1}
+    calls.clear()
+    assert torch.equal(tuned(x), x * 3.0) and calls == ["fast"]  # then only the fastest runs
+    tuned(torch.ones(1, 1, 5, 6))  # a new shape is timed afresh
+    assert len(calls) == 1 + 8 + 1 and (1, 1, 5, 6) in tuned.choice
+    single = FastestPerShape([busy(0.0, "only", 1.0)])
+    calls.clear()
+    single(x)
+    assert calls == ["only"]  # nothing to choose: no timing runs
+    with pytest.raises(ValueError):
+        FastestPerShape([])
+
+
+def test_the_inference_network_gives_the_networks_fields_whichever_layout_runs() -> None:
+    from lane_following.detectors.deeplsd import inference_net
+
+    net = load_model("")[0]
+    tuned = inference_net(net)
+    x = torch.from_numpy(np.random.default_rng(1).random((1, 1, 66, 160), dtype=np.float32))
+    with torch.inference_mode():
+        want = net(x)
+        for cand in tuned.candidates:  # the fused NHWC one and the network itself, frozen
+            for w, g in zip(want, cand(x)):
+                torch.testing.assert_close(g, w, rtol=1e-5, atol=5e-5)
+        first = tuned(x)
+        assert (1, 1, 66, 160) in tuned.choice
+        for a, b in zip(first, tuned(x)):
+            assert torch.equal(a, b)  # the same input, the same fields

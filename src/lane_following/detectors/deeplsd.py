@@ -252,11 +252,12 @@ _FUSED = {}  # type: Dict[int, Tuple[Any, Any]]  # id(net) -> (net, its FusedDee
 
 
 def inference_net(net: Any) -> Any:
-    """The network that :meth:`DeepLsdDetector.predict_fields` runs for ``net``: its
-    :class:`~lane_following.detectors.deeplsd_net.FusedDeepLSDNet` (the same fields to float rounding,
-    faster on a CPU), frozen by TorchScript where that works (:func:`~lane_following.detectors.deeplsd_net.
-    freeze_for_inference`), made once per network object and cached with it; any other module is run as
-    given.
+    """The network that :meth:`DeepLsdDetector.predict_fields` runs for ``net``, made once per network object
+    and cached with it: its :class:`~lane_following.detectors.deeplsd_net.FusedDeepLSDNet` (channels-last)
+    and ``net`` itself (NCHW), each frozen by TorchScript where that works
+    (:func:`~lane_following.detectors.deeplsd_net.freeze_for_inference`), whichever is faster for the input
+    size (:class:`~lane_following.detectors.deeplsd_net.FastestPerShape`); the same fields to float
+    rounding.  Any other module is run as given.
     """
     mod = _net_module()
     if not isinstance(net, mod.DeepLSDNet):
@@ -264,7 +265,8 @@ def inference_net(net: Any) -> Any:
     with _CACHE_LOCK:
         hit = _FUSED.get(id(net))
         if hit is None or hit[0] is not net:
-            hit = (net, mod.freeze_for_inference(mod.fuse_for_inference(net)))
+            hit = (net, mod.FastestPerShape([mod.freeze_for_inference(mod.fuse_for_inference(net)),
+                                             mod.freeze_for_inference(net)]))
             _FUSED[id(net)] = hit
         return hit[1]
 

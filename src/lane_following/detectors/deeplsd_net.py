@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 import os
+import time
 from dataclasses import dataclass
 from typing import Any, Dict, List, Mapping, Optional, Tuple
 
@@ -303,6 +304,43 @@ def freeze_for_inference(fused: nn.Module, check_tol: float = 1e-4) -> Any:
     except Exception:  # noqa: BLE001 - any failure to trace or freeze: run the eager network
         pass
     return fused
+
+
+class FastestPerShape:
+    """Runs whichever of several equivalent networks is fastest for each input shape.
+
+    Which memory layout oneDNN runs fastest depends on the widths and the input size (on the 2-core machine,
+    with the bundled model: NHWC 7.1 against NCHW 8.7 ms at 160x120, but NCHW 4.5 against NHWC 4.8 ms at
+    160x66).  The first call with a new input shape times every candidate on that input, in turn (this
+    thread's CPU time, the median of ``trials`` calls after ``warm`` uncounted ones, which TorchScript
+    spends optimising): about ``len(candidates) * (warm + trials)`` forward passes once per shape (the
+    detector's :meth:`~lane_following.detectors.deeplsd.DeepLsdDetector.warmup` does it before the first
+    frame).  Every call, the first included, returns the chosen candidate's result, so the same input gives
+    the same output.  The candidates must compute the same function (here: to float rounding, tested).
+    """
+
+    def __init__(self, candidates: List[Any], trials: int = 5, warm: int = 2) -> None:
+        if not candidates:
+            raise ValueError("FastestPerShape needs at least one candidate")
+        self.candidates = list(candidates)
+        self.trials, self.warm = max(1, int(trials)), max(0, int(warm))
+        self.choice = {}  # type: Dict[Tuple[int, ...], int]  # input shape -> index of the candidate it runs
+
+    def __call__(self, image: torch.Tensor) -> Any:
+        key = tuple(int(v) for v in image.shape)
+        k = self.choice.get(key)
+        if k is None:
+            k = 0
+            if len(self.candidates) > 1:
+                times = [[] for _ in self.candidates]  # type: List[List[float]]
+                for _ in range(self.warm + self.trials):
+                    for i, cand in enumerate(self.candidates):
+                        t0 = time.thread_time()
+                        cand(image)
+                        times[i].append(time.thread_time() - t0)
+                k = min(range(len(times)), key=lambda j: float(np.median(times[j][self.warm:])))
+            self.choice[key] = k
+        return self.candidates[k](image)
 
 
 def build_net(arch: NetArch = SMALL_ARCH, seed: Optional[int] = None) -> DeepLSDNet:
