@@ -224,3 +224,24 @@ def test_study_runs_the_grid_with_several_presets_side_by_side(kmeans_lap) -> No
     md = markdown_report(summary)
     assert "| lane | kmeans [course] | kmeans [beyond] |" in md
     assert "| outer | 1 / 1 | 3 / 1 |" in md  # the paper's K-Means attempts beside each row
+
+
+def test_detector_is_warmed_up_on_the_roi_before_its_first_frame() -> None:
+    """As the lane detector node does: DeepLSD's first-call costs (model load, timing its network layouts) are
+    not charged to the first frame of an attempt (with measured latency they left the car blind at the start)."""
+    calls = []
+
+    class _WarmBlind(_Blind):
+        def warmup(self, shape: Tuple[int, int]) -> None:
+            calls.append(("warmup", tuple(shape)))
+
+        def _detect(self, image: np.ndarray, debug: bool) -> Tuple[LaneEstimate, Optional[np.ndarray]]:
+            calls.append(("detect", image.shape))
+            return super()._detect(image, debug)
+
+    setup = TrialSetup(algorithm="blind", lane="inner", laps=1, attempts=2, latency_ms=5.0, record_signals=False)
+    run_trial(setup, detector_factory=_WarmBlind)
+    warm = [i for i, c in enumerate(calls) if c[0] == "warmup"]
+    assert len(warm) == 2, calls[:3]  # one per attempt (each attempt has its own detector)
+    assert warm[0] == 0 and calls[1][0] == "detect"
+    assert calls[0][1] == calls[1][1] == (264, 640)  # the ROI's size (cfg default crop), the frames' own

@@ -262,11 +262,15 @@ def run_trial(setup: TrialSetup, preset: Optional[Mapping[str, Any]] = None,
             geometry = geometry.with_camera_info(info["K"], info["width"], info["height"])
         cfg_k = replace(ctrl_cfg, speed=attempt_speed)
         detector = detector_factory()
+        info = sim.camera_info()
+        x0, y0, x1, y1 = roi_bounds(int(info["height"]), int(info["width"]), pre_cfg)
         if hasattr(detector, "set_camera"):  # a metric detector: the lane model's camera and the ROI's origin
-            info = sim.camera_info()
-            x0, y0, _, _ = roi_bounds(int(info["height"]), int(info["width"]), pre_cfg)
             detector.set_camera(geometry, origin=(float(x0), float(y0)),
                                 frame_size=(int(info["width"]), int(info["height"])))
+        if hasattr(detector, "warmup"):
+            # As the lane detector node does before it subscribes: the model's load and first-call costs (DeepLSD
+            # times its network layouts on the first frame of a size) are not charged to the first frame.
+            detector.warmup((y1 - y0, x1 - x0))
         attempt = _run_attempt(setup, sim, Preprocessor(pre_cfg), detector,
                                VehicleControllerCore(replace(cfg_k, drive_on=False)), cfg_k,
                                lane_len, attempt_speed, seed, start_s, progress,
