@@ -876,3 +876,19 @@ def test_the_inference_network_gives_the_networks_fields_whichever_layout_runs()
         assert (1, 1, 66, 160) in tuned.choice
         for a, b in zip(first, tuned(x)):
             assert torch.equal(a, b)  # the same input, the same fields
+
+
+def test_train_deeplsd_defaults_are_the_train_config_s() -> None:
+    """The CLI restates TrainConfig's defaults (its parser must not import torch): they must stay the same, so the
+    command without options trains the bundled model's recipe and widths (SMALL_ARCH)."""
+    import dataclasses
+
+    from lane_following.cli.main import build_parser
+    from lane_following.detectors.deeplsd_net import SMALL_ARCH
+    from lane_following.detectors.deeplsd_train import TrainConfig
+
+    args = vars(build_parser().parse_args(["train-deeplsd"]))
+    for f in dataclasses.fields(TrainConfig):
+        value = args[f.name]
+        assert (tuple(value) if f.name == "sizes" else value) == getattr(TrainConfig(), f.name), f.name
+    assert (TrainConfig().sizes, TrainConfig().head_channels) == (SMALL_ARCH.sizes, SMALL_ARCH.head_channels)
