@@ -388,6 +388,68 @@ def test_timer_sends_again_after_time_jumps_back(core) -> None:
     assert core.on_timer(50.0) is not None
 
 
+def test_scheduled_heartbeat_sends_only_at_its_deadline(core, config) -> None:
+    """The wall-time node wakes at next_send_due(margin): each command pushes the deadline back; a wake-up
+    before it (the deadline moved meanwhile) sends nothing, one at it sends."""
+    margin = core.send_margin
+    assert margin == pytest.approx(min(config.heartbeat_margin, config.heartbeat_period / 2.0))
+    assert core.next_send_due(margin) is None  # nothing sent yet: the node wakes a margin later
+    core.on_lane_center(lane(), 0.0, 0.0)
+    due = core.next_send_due(margin)
+    assert due == pytest.approx(config.heartbeat_period - margin)
+    assert core.next_send_due() == pytest.approx(due)  # the default margin is send_margin
+    assert core.on_timer(due - 0.002, margin) is None
+    c = core.on_timer(due, margin)
+    assert c is not None and c.reason is SafetyReason.OK
+    assert core.next_send_due(margin) == pytest.approx(due + config.heartbeat_period - margin)
+    core.on_lane_center(lane(), due + 0.005, due + 0.005)  # an estimate moves the deadline on
+    assert core.next_send_due(margin) == pytest.approx(due + 0.005 + config.heartbeat_period - margin)
+
+
+def test_margin_is_at_most_the_grids(config) -> None:
+    core = VehicleControllerCore(config.replace(heartbeat_period=0.01, heartbeat_margin=0.02))
+    assert core.send_margin == pytest.approx(0.005)
+
+
+def test_scheduled_heartbeat_keeps_the_gap_with_fewer_commands(config) -> None:
+    """A 30 Hz camera, the node waking at each deadline up to 2 ms late: every gap within heartbeat_period,
+    and two commands a frame instead of the 10 ms grid's three to four (one per estimate plus the re-sends)."""
+    rng = random.Random(5)
+
+    def run(scheduled: bool) -> List[float]:
+        core = VehicleControllerCore(config)
+        margin = core.send_margin
+        frames = [k / 30.0 for k in range(1, 61)]
+        sent: List[float] = []
+        core.on_lane_center(lane(), 0.0, 0.0)
+        sent.append(0.0)
+        tick = core.timer_period
+        while frames:
+            if scheduled:
+                wake = core.next_send_due(margin) + rng.uniform(0.0, 0.002)
+            else:
+                wake = tick
+                tick += core.timer_period
+            if frames[0] <= wake:
+                t = frames.pop(0)
+                core.on_lane_center(lane(), t, t)
+                sent.append(t)
+                continue
+            c = core.on_timer(wake, margin if scheduled else None)
+            if c is not None:
+                sent.append(wake)
+        return sent
+
+    per_frame = {}
+    for scheduled in (True, False):
+        sent = run(scheduled)
+        gaps = [b - a for a, b in zip(sent, sent[1:])]
+        assert max(gaps) <= config.heartbeat_period + 1e-9, (scheduled, max(gaps))
+        per_frame[scheduled] = len(sent) / 60.0
+    assert per_frame[True] == pytest.approx(2.0, abs=0.05), per_frame
+    assert per_frame[False] >= 3.0, per_frame
+
+
 def test_gap_between_commands_never_exceeds_heartbeat(core, config) -> None:
     rng = random.Random(3)
 

@@ -150,3 +150,40 @@ def test_wall_ticker_shutdown_waits_for_the_tick_in_progress() -> None:
     n = len(ended)
     time.sleep(0.05)
     assert len(ended) == n
+
+
+def test_scheduled_ticker_sleeps_as_long_as_the_body_says() -> None:
+    """scheduled=True: no grid; the body's return is the next delay (None or NaN: the period, negative: at
+    once, longer than the period: the period), and late_peak holds the worst lateness of a sleep."""
+    period = 0.02
+    now = [50.0]
+    lock = threading.Lock()
+    calls = []
+    done = threading.Event()
+    returns = [0.005, None, float("nan"), -1.0, 0.5, 0.004, 0.004]
+
+    def clock() -> float:
+        with lock:
+            return now[0]
+
+    def sleep(s: float) -> None:
+        with lock:
+            now[0] += s + (0.003 if len(calls) == 5 else 0.0)  # the sleep after the fifth call wakes 3 ms late
+
+    def body(event):
+        with lock:
+            calls.append(now[0])
+        if len(calls) > len(returns):
+            done.set()
+            time.sleep(0.01)
+            return None
+        return returns[len(calls) - 1]
+
+    ticker = common.WallTicker(period, body, lambda exc: None, clock=clock, sleep=sleep, scheduled=True)
+    try:
+        assert done.wait(20.0)
+    finally:
+        ticker.shutdown()
+    gaps = [round(b - a, 6) for a, b in zip(calls, calls[1:])][:7]
+    assert gaps == [0.005, 0.02, 0.02, 0.0, 0.023, 0.004, 0.004], gaps
+    assert ticker.late_peak == pytest.approx(0.003, rel=0.01)

@@ -30,7 +30,9 @@ Behaviour:
   argument of :meth:`VehicleControllerCore.on_lane_center`); a frame without a valid model is blind.
 * Timing: a command goes out for every estimate; the timer re-sends when waiting
   for its next tick would leave more than ``heartbeat_period`` between commands,
-  or at once when the safety state changed.  The setpoint keeps moving towards its
+  or at once when the safety state changed.  On wall time the node's timer is no
+  grid: it wakes at :meth:`VehicleControllerCore.next_send_due`, ``heartbeat_margin``
+  before the heartbeat would run out.  The setpoint keeps moving towards its
   target at the rate limit on re-sends, so the steering ramps at the timer rate
   rather than in camera-frame steps.
 * Safety state (:class:`SafetyReason`, in priority order): ESTOP (the e-stop
@@ -252,6 +254,7 @@ class VehicleControllerConfig(ConfigBase):
     min_confidence: float = cfg_field(0.1, 0.01, 1.0)  # unitless
     max_lane_offset: float = cfg_field(2.0, 0.5, 5.0)  # unitless, |cx - midx| / midx
     heartbeat_period: float = cfg_field(0.02, 0.005, 0.05)  # s
+    heartbeat_margin: float = cfg_field(0.003, 0.001, 0.025)  # s, at most heartbeat_period / 2 in effect
     estop_timeout: float = cfg_field(0.0, 0.0, 2.0)  # s, 0 = off
     estop_required: bool = cfg_field(False)
     estop_latch: bool = cfg_field(True)
@@ -717,14 +720,34 @@ class VehicleControllerCore:
         except Exception as exc:  # noqa: BLE001 - any failure must end in a stop command
             return self._internal_error(now, exc)
 
-    def on_timer(self, now: float) -> Optional[Command]:
-        """Heartbeat, called every :attr:`timer_period` s.
+    @property
+    def send_margin(self) -> float:
+        """Margin (s) kept before the heartbeat deadline by a node that wakes at :meth:`next_send_due`:
+        ``heartbeat_margin``, at most :attr:`timer_period` (the fixed grid's own margin)."""
+        return min(self._config.heartbeat_margin, self.timer_period)
+
+    def next_send_due(self, margin: Optional[float] = None) -> Optional[float]:
+        """When (on the ``now`` clock) the next heartbeat command is due: ``heartbeat_period - margin`` after
+        the last command (``margin`` defaults to :attr:`send_margin`); ``None`` before the first command.
+
+        A node that sleeps until then and calls :meth:`on_timer` with the same ``margin`` sends a heartbeat
+        only where the gap would otherwise grow past ``heartbeat_period - margin``: about one command per
+        ``heartbeat_period - margin`` without estimates, instead of one per :attr:`timer_period` tick; the
+        margin absorbs the wake-up's lateness.
+        """
+        if self._last_sent is None:
+            return None
+        return self._last_sent + self._config.heartbeat_period - (self.send_margin if margin is None else margin)
+
+    def on_timer(self, now: float, margin: Optional[float] = None) -> Optional[Command]:
+        """Heartbeat: called every :attr:`timer_period` s (``margin`` None: the fixed grid), or at
+        :meth:`next_send_due` (``margin`` as passed there).
 
         Returns:
-            ``None`` while the last command is recent enough that the next tick
-            still keeps the gap within ``heartbeat_period`` and the safety state is
-            unchanged; otherwise the command to send (the setpoint re-sent, moved on
-            by the rate limit, with the safety checks re-evaluated at ``now``).
+            ``None`` while the last command is recent enough (less than ``heartbeat_period - margin`` ago;
+            on the grid the margin is the grid's period, so that the next tick still keeps the gap within
+            ``heartbeat_period``) and the safety state is unchanged; otherwise the command to send (the
+            setpoint re-sent, moved on by the rate limit, with the safety checks re-evaluated at ``now``).
         """
         try:
             if not _is_finite(now):
@@ -732,7 +755,7 @@ class VehicleControllerCore:
             now = float(now)
             if self._last_sent is not None:
                 gap = now - self._last_sent
-                threshold = self._config.heartbeat_period - self.timer_period
+                threshold = self._config.heartbeat_period - (self.timer_period if margin is None else margin)
                 if 0.0 <= gap < threshold - _TIME_EPS and self._evaluate(now)[0] == self._last_reason:
                     return None
             return self._emit(now)

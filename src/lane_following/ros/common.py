@@ -251,14 +251,24 @@ class WallTicker:
     next tick. Ticks keep their phase; a late tick is not caught up with a burst (as rospy's Timer:
     the next one is a period after the late one). Exceptions are handled as in :func:`safe_timer`.
     Sim time (``/use_sim_time``) needs the ROS clock: :func:`heartbeat_timer` then uses ``safe_timer``.
+
+    With ``scheduled=True`` there is no grid: ``body`` returns the delay (s) until its next call, counted from
+    its return (``None``, a failure or a value that is not a finite number: ``period_s``; clamped to
+    ``[0, period_s]``), so that a deadline that moves (the controller's heartbeat, pushed back by every
+    command) costs no wake-ups in between. :attr:`late_peak` is how late the wake-ups have been lately (s):
+    the worst lateness of a sleep, decaying by half every :data:`LATE_HALF_LIFE_S` s.
     """
 
-    def __init__(self, period_s: float, body: Callable[[Any], None], on_error: Callable[[BaseException], None],
+    LATE_HALF_LIFE_S = 10.0
+
+    def __init__(self, period_s: float, body: Callable[[Any], Any], on_error: Callable[[BaseException], None],
                  name: str = "wall_ticker", clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], None] = time.sleep) -> None:
+                 sleep: Callable[[float], None] = time.sleep, scheduled: bool = False) -> None:
         if not period_s > 0.0:
             raise ValueError("period_s must be > 0, got %r" % (period_s,))
         self.period_s = float(period_s)
+        self.scheduled = bool(scheduled)
+        self.late_peak = 0.0  # s, written by the ticking thread only
         self._clock, self._sleep = clock, sleep  # injected by tests
         self._body = body
         self._on_error = on_error
@@ -269,20 +279,32 @@ class WallTicker:
     def _run(self) -> None:
         period, stop, clock, sleep = self.period_s, self._stop, self._clock, self._sleep
         due = clock() + period
+        woke = due
         while True:
             delay = due - clock()
             if delay > 0.0:
                 sleep(delay)  # cheaper than Event.wait(timeout), which builds a lock per call
+                now = clock()
+                late = now - due
+                decay = 0.5 ** ((now - woke) / self.LATE_HALF_LIFE_S)
+                woke = now
+                self.late_peak = max(late, self.late_peak * decay)
             if stop.is_set() or rospy.is_shutdown():
                 return
+            delay = None
             try:
-                self._body(None)
+                delay = self._body(None)
             except Exception as exc:  # noqa: BLE001 - any failure must end in a safe command
                 rospy.logerr_throttle(1.0, "%s: timer error: %s\n%s" % (rospy.get_name(), exc, traceback.format_exc()))
                 try:
                     self._on_error(exc)
                 except Exception as exc2:  # noqa: BLE001
                     rospy.logfatal_throttle(1.0, "%s: safe-state handler failed: %s" % (rospy.get_name(), exc2))
+            if self.scheduled:
+                if not (isinstance(delay, (int, float)) and 0.0 <= delay <= period):  # NaN fails both
+                    delay = 0.0 if isinstance(delay, (int, float)) and delay < 0.0 else period
+                due = clock() + delay
+                continue
             due += period
             now = clock()
             if due < now:  # fell behind (a loaded machine): the next tick a period from now, no burst

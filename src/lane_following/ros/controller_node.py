@@ -29,10 +29,13 @@ Parameters (cfg/VehicleController.cfg, dynamic_reconfigure): drive_on, mode, spe
     estop_timeout, fault_latch, ... ; ~use_dataspeed_msgs (bool): publish dbw_polaris_msgs /
     dataspeed_ulc_msgs types instead of lane_following's md5-identical copies (when installed).
 
-A command goes out at once for each LaneCenter; a timer at half the heartbeat period re-sends the
-setpoint whenever nothing went out for a heartbeat, so the gap never exceeds ``heartbeat_period``
-(on wall time a lean thread, :class:`~lane_following.ros.common.WallTicker`, not a ``rospy.Timer``)
-(the DBW disengages after 100 ms without commands).  Any failure ends in a speed-0 command.  The
+A command goes out at once for each LaneCenter; the heartbeat re-sends the setpoint whenever nothing went
+out for a while, so the gap never exceeds ``heartbeat_period`` (the DBW disengages after 100 ms without
+commands): on wall time a lean thread (:class:`~lane_following.ros.common.WallTicker`, scheduled) sleeps
+until ``heartbeat_margin`` before the heartbeat runs out (:meth:`VehicleControllerCore.next_send_due`;
+every command pushes that back; the margin widens to twice the recent worst lateness of the thread's wake-ups
+on a loaded machine, up to the grid's);
+on sim time a ``rospy.Timer`` at half the heartbeat period.  Any failure ends in a speed-0 command.  The
 fail-safe and enable logic live in :class:`~lane_following.control.controller.VehicleControllerCore`;
 this node only converts messages and logs each new reason once.
 """
@@ -42,6 +45,7 @@ import collections
 import importlib
 import json
 import threading
+import time
 from typing import Any, Optional
 
 import rospy
@@ -66,6 +70,8 @@ from lane_following.ros.lane_msgs import msg_to_estimate, msg_to_model
 MODELS_KEPT = 8  # lane/model messages kept to pair with the lane/center of the same stamp
 
 STATUS_PERIOD = 0.5  # s: between two ~status messages when nothing changes
+
+LATE_FACTOR = 2.0  # the heartbeat's margin is at least this times its wake-ups' recent worst lateness
 
 
 def _message_types(use_dataspeed: bool) -> Any:
@@ -101,6 +107,10 @@ class VehicleControllerNode:
         self._steer_msg = self.SteeringCmd()
         self._ulc_msg = self.UlcCmd()
         self._last_time: Optional[float] = None
+        # rospy.get_time() is time.time() on wall time, through two genpy Time objects (~25 us a call, several
+        # calls a command); sim time needs the ROS clock.
+        self._wall_clock = rospy.rostime.is_wallclock()
+        self._clock = time.time if self._wall_clock else rospy.get_time
         self._status_at: Optional[float] = None
         self._enable_state: Optional[EnableState] = None
         self._models: "collections.OrderedDict[Any, Any]" = collections.OrderedDict()  # stamp -> LaneModel
@@ -126,7 +136,12 @@ class VehicleControllerNode:
                 if self._timer is not None:
                     self._timer.shutdown()
                 self._timer_period = self.core.timer_period
-                self._timer = heartbeat_timer(self._timer_period, self._on_timer, self._on_timer_error)
+                if self._wall_clock:
+                    # No grid: the body says when it is due next (see _on_heartbeat); the period is its cap.
+                    self._timer = WallTicker(self.core.config.heartbeat_period, self._on_heartbeat,
+                                             self._on_timer_error, name="heartbeat", scheduled=True)
+                else:
+                    self._timer = heartbeat_timer(self._timer_period, self._on_timer, self._on_timer_error)
 
     def _subscribe_models(self, want: bool) -> None:
         """Subscribe lane/model only while the steering law needs it (the paper's law steers on the pixel
@@ -139,7 +154,7 @@ class VehicleControllerNode:
             self._models.clear()
 
     def _now(self) -> float:
-        now = rospy.get_time()
+        now = self._clock()
         if self._last_time is not None and now < self._last_time and self.core is not None:
             rospy.logwarn("vehicle_controller: time jumped back %.3f s; controller state reset",
                           self._last_time - now)
@@ -189,18 +204,34 @@ class VehicleControllerNode:
                 faults = [name for name in STEERING_REPORT_FAULTS if getattr(msg, name, False)]
                 self._send(self.core.on_steering_report(bool(msg.override), faults, self._now()))
 
-    def _on_timer(self, event: Any) -> None:
+    def _on_timer(self, event: Any, margin: Optional[float] = None) -> Optional[float]:
+        """A heartbeat tick (``margin`` None: the fixed grid); returns the seconds until the next command is
+        due (``margin`` given), or None."""
         with self._lock:
             if self.core is None:
-                return
+                return None
             now = self._now()
             if self.core.enable_state is EnableState.PENDING:  # nothing to re-send otherwise: skip the lookup
                 self._flush_enable(now)
-            cmd = self.core.on_timer(now)
+            cmd = self.core.on_timer(now, margin)
             if cmd is not None:
                 self._send(cmd)
             if self._status_at is None or not 0.0 <= now - self._status_at < STATUS_PERIOD:
                 self._publish_status(now)
+            if margin is None:
+                return None
+            due = self.core.next_send_due(margin)
+            return margin if due is None else due - self._clock()
+
+    def _on_heartbeat(self, event: Any) -> Optional[float]:
+        """The scheduled wall-time heartbeat: a tick with the core's margin, widened to LATE_FACTOR times how
+        late this thread's wake-ups have been lately (a loaded machine), at most the grid's; its return is the
+        next delay."""
+        core = self.core
+        if core is None:
+            return None
+        late = getattr(self._timer, "late_peak", 0.0)
+        return self._on_timer(event, min(core.timer_period, max(core.send_margin, LATE_FACTOR * late)))
 
     def _on_timer_error(self, exc: BaseException) -> None:
         self._send_stop("timer error: %s" % exc)
