@@ -69,6 +69,7 @@ The adaptive extraction adds a few vectorised passes per band (see the README's 
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Dict, List, Optional, Tuple
@@ -321,9 +322,12 @@ def contrast_lut(contrast_min: int, contrast_frac: float) -> np.ndarray:
     return np.clip(need, 1, 255).astype(np.uint8)
 
 
+@functools.lru_cache(maxsize=64)
 def _row_kernel(width: int) -> np.ndarray:
-    """A ``1 x width`` structuring element (one row)."""
-    return np.ones((1, max(1, int(width))), np.uint8)
+    """A ``1 x width`` structuring element (one row); cached (read-only), one per band width."""
+    kernel = np.ones((1, max(1, int(width))), np.uint8)
+    kernel.flags.writeable = False
+    return kernel
 
 
 def paint_intensity(roi: np.ndarray, yellow_gain: float, yellow_offset: int = 0) -> np.ndarray:
@@ -375,10 +379,11 @@ def contrast_mask(intensity: np.ndarray, bands: List[Band], lut: np.ndarray, rid
         ``(mask, strong)``: ``(h, w) uint8`` 0/255 each; ``strong`` (None when ``strong_factor`` is 0) is
         the paint whose contrast reaches ``strong_factor`` times the floor ``lut[0]``.
     """
-    out = np.empty_like(intensity)
-    strong = np.empty_like(intensity) if strong_factor > 0.0 else None
-    strong_level = max(0, min(255, int(math.ceil(strong_factor * int(lut[0])))) - 1)  # threshold() is '>'
-    w = intensity.shape[1]
+    h, w = intensity.shape
+    # The road samples of every band go into whole-ROI planes (left, right and the two far ones); the
+    # comparisons then run once on the whole ROI rather than band by band (a dozen OpenCV calls a band).
+    planes = np.empty((4, h, w), np.uint8)
+    left, right, far_left, far_right = planes
     for r0, r1, distance, window in bands:
         band = intensity[r0:r1]
         # The road is sampled after a closing one line width wide: dark seams, cracks and tar lines as
@@ -391,27 +396,44 @@ def contrast_mask(intensity: np.ndarray, bands: List[Band], lut: np.ndarray, rid
         # Outside the ROI the road is the band's typical road (the median of its road samples): a line
         # running out of the image at its left or right edge is still paint there, a sunlit gap between
         # a shadow and the edge (as bright as the typical road) is not.
-        level = float(np.median(road[::4, ::8]))
+        level = _median_u8(road[::4, ::8])
         padded = cv2.copyMakeBorder(road, 0, 0, far, far, cv2.BORDER_CONSTANT, value=level)
-        left = padded[:, far - shift:far - shift + w]
-        right = padded[:, far + shift:far + shift + w]
-        contrast = cv2.min(cv2.subtract(band, left), cv2.subtract(band, right))
-        need = cv2.LUT(cv2.max(left, right), lut)
-        if strong is not None:
-            strong[r0:r1] = cv2.threshold(contrast, strong_level, 255, cv2.THRESH_BINARY)[1]
-        far_left = cv2.subtract(band, padded[:, :w])
-        far_right = cv2.subtract(band, padded[:, 2 * far:])
-        if ridge_ratio > 0.0:
-            # Paint is a plateau: the road two line widths away is no darker than one width away.  On
-            # a smooth bright ridge (glare, a reflection) the contrast keeps growing with the distance.
-            need = cv2.max(need, cv2.convertScaleAbs(cv2.min(far_left, far_right), alpha=ridge_ratio))
-        mask = cv2.compare(contrast, need, cv2.CMP_GE)
-        # And paint is brighter than the road beyond it on at least one side: a strip of plain road
-        # between two dark seams or cracks is bright only against the seams.
-        out[r0:r1] = cv2.bitwise_and(mask, cv2.compare(cv2.max(far_left, far_right), need, cv2.CMP_GE))
+        left[r0:r1] = padded[:, far - shift:far - shift + w]
+        right[r0:r1] = padded[:, far + shift:far + shift + w]
+        far_left[r0:r1] = padded[:, :w]
+        far_right[r0:r1] = padded[:, 2 * far:]
+    contrast = cv2.min(cv2.subtract(intensity, left), cv2.subtract(intensity, right))
+    need = cv2.LUT(cv2.max(left, right), lut)
+    strong = None
+    if strong_factor > 0.0:
+        strong_level = max(0, min(255, int(math.ceil(strong_factor * int(lut[0])))) - 1)  # threshold() is '>'
+        strong = cv2.threshold(contrast, strong_level, 255, cv2.THRESH_BINARY)[1]
+    far_left = cv2.subtract(intensity, far_left)
+    far_right = cv2.subtract(intensity, far_right)
+    if ridge_ratio > 0.0:
+        # Paint is a plateau: the road two line widths away is no darker than one width away.  On
+        # a smooth bright ridge (glare, a reflection) the contrast keeps growing with the distance.
+        need = cv2.max(need, cv2.convertScaleAbs(cv2.min(far_left, far_right), alpha=ridge_ratio))
+    mask = cv2.compare(contrast, need, cv2.CMP_GE)
+    # And paint is brighter than the road beyond it on at least one side: a strip of plain road
+    # between two dark seams or cracks is bright only against the seams.
+    out = cv2.bitwise_and(mask, cv2.compare(cv2.max(far_left, far_right), need, cv2.CMP_GE))
     if strong is not None:
         strong = cv2.bitwise_and(strong, out)
     return out, strong
+
+
+def _median_u8(sample: np.ndarray) -> float:
+    """``float(np.median(sample))`` of a small uint8 array, without ``np.median``'s overhead (~15 us)."""
+    flat = sample.ravel()
+    n = flat.size
+    if n == 0:
+        return float("nan")
+    k = n // 2
+    if n % 2:
+        return float(np.partition(flat, k)[k])
+    part = np.partition(flat, (k - 1, k))
+    return 0.5 * (float(part[k - 1]) + float(part[k]))
 
 
 def keep_elongated(mask: np.ndarray, min_elongation: float, strong: Optional[np.ndarray] = None) -> np.ndarray:
