@@ -7,8 +7,10 @@ Checks: every fused lane centre carries a played frame's stamp and equals the tw
 that frame (same cfg defaults, so the same mask and the same detector state); ``lane/preprocessed`` is still
 there for a subscriber and equals the preprocessor node's mask; the preprocessor's cfg server is at
 ``/fused/preprocessor`` and a change there (crop_top_frac) changes the ROI the fused detector sees; a malformed
-camera frame is dropped with a warning and the node keeps answering.
+camera frame is dropped with a warning and the node keeps answering; ``~cpu_stages`` gives the CPU split
+between the components while subscribed (cumulative, within the wall time it covers).
 """
+import json
 import os
 import sys
 import unittest
@@ -18,6 +20,7 @@ import rostest
 from dynamic_reconfigure.client import Client
 from rosgraph_msgs.msg import Log
 from sensor_msgs.msg import Image
+from std_msgs.msg import String
 
 from lane_following.frames import iter_frames
 from lane_following.msg import LaneCenter
@@ -99,6 +102,24 @@ class TestLanePipeline(unittest.TestCase):
         self.assertTrue(self.player.play_until(lambda: len(self._mine(self.fused, t)) >= 3, 30))
         for m in self._mine(self.fused, t):
             self.assertEqual(m.height, 240, "the fused detector sees the new ROI (480 - 240 rows)")
+
+    def test_5_cpu_split_between_the_components(self):
+        stages = Collector(FUSED + "/cpu_stages", String, queue_size=100)
+        self.assertEqual(wait_connected([stages]), [])
+        t = rospy.Time.now()
+        self.assertTrue(self.player.play_until(
+            lambda: len(stages.snapshot()) >= 2 and len(self._mine(self.fused, t)) >= 10, 60),
+            "the split is published while subscribed")
+        rows = [json.loads(m.data) for m in stages.snapshot()]
+        a, b = rows[0], rows[-1]
+        self.assertGreater(b["t"], a["t"])
+        self.assertGreaterEqual(b["frames"], a["frames"])
+        for key in ("preprocess_s", "detect_s"):
+            self.assertGreaterEqual(b[key], a[key], "cumulative")
+            self.assertGreater(b[key], 0.0, "%s: the frames cost CPU time" % key)
+        # The split is of this process's own time: it cannot exceed the wall time it covers (one image thread).
+        self.assertLessEqual(b["preprocess_s"] - a["preprocess_s"] + b["detect_s"] - a["detect_s"],
+                             b["t"] - a["t"] + 0.05)
 
     def test_4_malformed_frame_does_not_kill(self):
         pub = rospy.Publisher("/image_raw", Image, queue_size=10)

@@ -103,7 +103,7 @@ def _verdict(algorithm: str, step: Dict[str, Any]) -> str:
 
 def format_tables(results: Dict[str, Dict[str, Dict[str, Any]]]) -> str:
     """The latency table and the CPU table (one row per algorithm)."""
-    lat_rows, cpu_rows, errors = [], [], []
+    lat_rows, cpu_rows, errors, stage_rows = [], [], [], []
     nodes = ["simulator", "preprocessor", "lane_detector", "vehicle_controller"]
     for algo, phases in results.items():
         loop, step = phases.get("loop", {}), phases.get("step", {})
@@ -126,6 +126,15 @@ def format_tables(results: Dict[str, Dict[str, Dict[str, Any]]]) -> str:
                         + [_f(cpu_s.get(n), "%.1f") for n in nodes[1:]] + [_f(total, "%.1f")]
                         + ["/".join(_f(per_frame.get(n), "%.2f") for n in nodes[1:]) if per_frame else "-",
                            _f(step.get("camera_hz"))])
+        for ph in ("loop", "step"):
+            st_split = (phases.get(ph) or {}).get("fused_stages")
+            node_cpu = ((phases.get(ph) or {}).get("cpu_percent") or {}).get("lane_detector")
+            if st_split:
+                pre, det = st_split.get("preprocess_percent"), st_split.get("detect_percent")
+                rest = node_cpu - pre - det if None not in (node_cpu, pre, det) else None
+                stage_rows.append([algo, ph, _f(pre, "%.1f"), _f(det, "%.1f"), _f(rest, "%.1f"),
+                                   "%s/%s" % (_f(st_split.get("preprocess_ms_per_frame"), "%.2f"),
+                                              _f(st_split.get("detect_ms_per_frame"), "%.2f"))])
     out = ["End-to-end latency (ms). loop: simulator camera 30 Hz, stamp-based; step: black-box, no stamps",
            _table(lat_rows, ["algorithm", "e2e_p50", "e2e_p99", "cam->lc_p50", "cam->lc_p99", "lc->cmd_p50",
                              "lc_hz", "step_p50", "step_max", "step->lc_p50", "steps",
@@ -135,6 +144,11 @@ def format_tables(results: Dict[str, Dict[str, Dict[str, Any]]]) -> str:
            "step:ms/frame = CPU ms per camera frame, pre/det/ctrl; cam_hz = frames the probe got out)",
            _table(cpu_rows, ["algorithm", "sim", "pre", "det", "ctrl", "step:pre", "step:det", "step:ctrl",
                              "step:sum", "step:ms/frame", "cam_hz"])]
+    if stage_rows:
+        out += ["", "Fused node split (% of one core; pre = from the image callback's start to the mask, det = the "
+                "detector and its publishing, rest = the node's other CPU: rospy's receive of the camera frame, "
+                "other threads)",
+                _table(stage_rows, ["algorithm", "phase", "pre", "det", "rest", "ms/frame pre/det"])]
     if errors:
         out += ["", "errors:"] + ["  " + e for e in errors]
     return "\n".join(out)

@@ -26,12 +26,15 @@ Both modes read each node's CPU time from ``/proc/<pid>/stat`` (utime + stime, a
 the end of the window; the pids come from the master (``lookupNode`` then the node's ``getPid``).  100 % = one
 core busy.  Step mode also counts the frames it published in the window (``frames``, ``camera_hz``: below
 ``~rate`` when a loaded machine delayed the probe) and gives each node's CPU time per frame
-(``cpu_ms_per_frame``), which does not shrink when the camera falls behind as the percentage does.
+(``cpu_ms_per_frame``), which does not shrink when the camera falls behind as the percentage does.  With the
+fused node (``lane_pipeline``) both modes also split its CPU between the preprocessor and the detector from its
+``~cpu_stages`` messages (``fused_stages``; None with two nodes).
 
 Subscribes:
     lane/center (lane_following/LaneCenter), vehicle/steering_cmd (SteeringCmd), both with TCP_NODELAY;
     vehicle/enable (std_msgs/Empty), vehicle/ulc_cmd (UlcCmd), step mode only: stand in for the DBW, so the
         controller's enable lands and its UlcCmd publishes cost what they cost on a car (one connection).
+    lane_detector/cpu_stages (std_msgs/String): the fused node's CPU split, when it runs.
 Publishes:
     image_raw (sensor_msgs/Image, bgr8), step mode only, at ``~rate``.
     ~result (std_msgs/String, latched): the JSON result (also written to ``~output``).
@@ -125,6 +128,34 @@ class LatencyProbe:
         self.sub_ulc = (rospy.Subscriber("vehicle/ulc_cmd", UlcCmd, lambda m: None, queue_size=1)
                         if subscribe_enable else None)
         self.pub_image: Any = None
+        # The fused node's split of its CPU between the preprocessor and the detector (absent with two nodes).
+        self.stages: List[Dict[str, float]] = []
+        self.sub_stages = rospy.Subscriber("lane_detector/cpu_stages", String, self._on_stages, queue_size=10)
+
+    def _on_stages(self, msg: String) -> None:
+        try:
+            data = json.loads(msg.data)
+            row = {k: float(data[k]) for k in ("t", "preprocess_s", "detect_s", "frames")}
+        except (ValueError, KeyError, TypeError):
+            return
+        with self._lock:
+            self.stages.append(row)
+
+    def stage_split(self, w0: float, w1: float) -> Optional[Dict[str, Any]]:
+        """CPU % and ms a frame of the fused node's components between its first and last ``~cpu_stages``
+        message inside ``[w0, w1]`` (``time.monotonic``); None without two such messages."""
+        with self._lock:
+            rows = [r for r in self.stages if w0 <= r["t"] <= w1]
+        if len(rows) < 2 or rows[-1]["t"] - rows[0]["t"] <= 0.0:
+            return None
+        a, b = rows[0], rows[-1]
+        span, frames = b["t"] - a["t"], b["frames"] - a["frames"]
+        out: Dict[str, Any] = {"window_s": round(span, 3), "frames": int(frames)}
+        for key, name in (("preprocess_s", "preprocess"), ("detect_s", "detect")):
+            used = b[key] - a[key]
+            out[name + "_percent"] = round(100.0 * used / span, 2)
+            out[name + "_ms_per_frame"] = round(1000.0 * used / frames, 3) if frames > 0 else None
+        return out
 
     # -- callbacks -----------------------------------------------------------------------------
     def _on_lane(self, msg: LaneCenter) -> None:
@@ -174,6 +205,7 @@ class LatencyProbe:
         cpu0, w0 = cpu_snapshot(pids), time.monotonic()
         time.sleep(duration)
         cpu1, w1 = cpu_snapshot(pids), time.monotonic()
+        stages = self.stage_split(w0, w1)
         with self._lock:
             lane, cmds = list(self.lane), list(self.cmds)
         if not lane or not cmds:
@@ -185,7 +217,7 @@ class LatencyProbe:
                 "steering_cmd_hz": round(len(cmds) / window, 2), "unmatched": unmatched,
                 "e2e_ms": summarize_ms(e2e), "controller_ms": summarize_ms(ctrl),
                 "lane_center_ms": summarize_ms([1000.0 * x[3] for x in lane]),
-                "cpu_percent": cpu_percent(cpu0, cpu1, window), "pids": pids,
+                "cpu_percent": cpu_percent(cpu0, cpu1, window), "pids": pids, "fused_stages": stages,
                 "loadavg_start": [round(v, 2) for v in load0], "loadavg_end": [round(v, 2) for v in os.getloadavg()]}
 
     # -- (b) black-box step --------------------------------------------------------------------
@@ -255,6 +287,7 @@ class LatencyProbe:
             to_lane.append(None if hit_lane is None else 1000.0 * (hit_lane - t0))
             settle_on(sign, max(5.0, 10 * settle))
         cpu1, w1 = cpu_snapshot(pids), time.monotonic()
+        stages = self.stage_split(w0, w1)
         frames = state["seq"] - seq0
         ok = [r for r in resp if r is not None]
         return {"mode": "step", "steps": steps, "responded": len(ok), "missed": steps - len(ok),
@@ -265,6 +298,7 @@ class LatencyProbe:
                 "frames": frames, "camera_hz": round(frames / (w1 - w0), 2),
                 "cpu_ms_per_frame": {k: round(1000.0 * (cpu1[k] - cpu0[k]) / frames, 3)
                                      for k in cpu0 if k in cpu1 and frames > 0},
+                "fused_stages": stages,
                 "loadavg_start": [round(v, 2) for v in load0], "loadavg_end": [round(v, 2) for v in os.getloadavg()]}
 
 

@@ -15,6 +15,7 @@ preset's ``preprocessor`` section that the launch file loads):
 """
 from __future__ import annotations
 
+import time
 from typing import Any, Callable, Optional
 
 import cv2
@@ -61,6 +62,7 @@ class PreprocessorNode:
         self.pub_gray = rospy.Publisher("lane/roi_gray", Image, queue_size=1)
         self.bridge = ReconfigureBridge(PreprocessorCfgType, [PreprocessConfig], self._on_config, namespace=namespace)
         self.dropped = 0
+        self.callback_cpu_start: Optional[float] = None
         self.sub = rospy.Subscriber("image_raw", Image, self._on_image, queue_size=1, buff_size=2 ** 24)
 
     def _on_config(self, configs: Any, level: int) -> None:
@@ -68,6 +70,8 @@ class PreprocessorNode:
         self.preprocessor = Preprocessor(config)  # a fresh instance rebuilds its cached matrices
 
     def _on_image(self, msg: Image) -> None:
+        if self._sink is not None:
+            self.callback_cpu_start = time.thread_time()  # the fused node's CPU split (lane_pipeline_node)
         preprocessor = self.preprocessor
         if preprocessor is None:
             return
