@@ -524,6 +524,22 @@ def test_bench_latency_fused_rows_sum_the_nodes_they_ran() -> None:
     assert sums == {"dbscan": "21.0", "dbscan [fused]": "18.0", "kmeans": "-"}
 
 
+def test_bench_latency_prints_the_fused_split() -> None:
+    from lane_following.cli.cmd_latency import FUSED, format_tables
+
+    fused = _step(6.0, 12.0)
+    fused["cpu_percent"] = {"lane_detector": 9.0, "vehicle_controller": 3.0}
+    fused["fused_stages"] = {"window_s": 7.0, "frames": 210, "preprocess_percent": 4.5, "preprocess_ms_per_frame": 1.5,
+                             "detect_percent": 2.0, "detect_ms_per_frame": 0.667}
+    nodes = _step(7.0, 15.0)
+    nodes["fused_stages"] = None  # two nodes: no split
+    text = format_tables({"kmeans" + FUSED: {"step": fused}, "kmeans": {"step": nodes}})
+    split = text.split("\n\n")[2].splitlines()
+    assert split[0].startswith("Fused node split")
+    rows = [line.split() for line in split[3:]]
+    assert rows == [["kmeans", "[fused]", "step", "4.5", "2.0", "2.5", "1.50/0.67"]]  # rest = 9 - 4.5 - 2
+
+
 def test_bench_latency_layout_option() -> None:
     from lane_following.cli.main import build_parser
 
