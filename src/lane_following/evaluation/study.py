@@ -23,6 +23,7 @@ from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from lane_following.evaluation.trial import DEFAULT_SPEED, TrialResult, TrialSetup, run_trial
+from lane_following.heap import keep_large_allocations_on_the_heap
 
 PAPER_TABLE_I = {  # attempts needed (paper Table I)
     "deeplsd": {"inner": 5, "outer": 1}, "dbscan": {"inner": 1, "outer": 1}, "kmeans": {"inner": 2, "outer": 1},
@@ -183,8 +184,14 @@ def _run_distributed(jobs: Sequence[Tuple[str, TrialSetup, Dict[str, Any]]], ord
 
 
 def _worker_init() -> None:
-    # One BLAS/OpenMP/torch thread per worker: the pool itself uses the cores.
+    # Large arrays from the heap: Dask's workers start with MALLOC_TRIM_THRESHOLD_ set, which made every
+    # image a fresh mmap and a trial 2.2-2.5x as costly there as in the pool (lane_following.heap).
+    keep_large_allocations_on_the_heap()
+    # One BLAS/OpenMP/torch/OpenCV thread per worker: the pool itself uses the cores.
     os.environ["OMP_NUM_THREADS"] = "1"
+    import cv2
+
+    cv2.setNumThreads(1)
     try:
         import torch
 
