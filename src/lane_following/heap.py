@@ -5,8 +5,9 @@ threshold each one is a new mapping whose pages fault in as they are first writt
 again when freed. glibc raises that threshold by itself after the first large frees (its dynamic
 threshold) unless ``M_TRIM_THRESHOLD`` or ``M_MMAP_THRESHOLD`` is set explicitly: Dask's nanny starts its
 workers with ``MALLOC_TRIM_THRESHOLD_=65536``, which pins the threshold at 128 kB, and a lock-step trial
-there took 2.2-2.5x the CPU time it takes in a local pool process (15 s against 6 s for one 1-lap K-Means
-trial, measured on the 2-core machine); with :func:`keep_large_allocations_on_the_heap` 6.9-7.6 s.
+there took 2.5x the time it takes in a local pool process (one 1-lap K-Means trial, measured on the 2-core
+machine: 15 s against 6 s wall, 25 against 10.5 s CPU); with :func:`keep_large_allocations_on_the_heap`
+called in the worker 6.9-7.6 s.
 """
 from __future__ import annotations
 

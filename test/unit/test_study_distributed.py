@@ -40,28 +40,15 @@ def test_local_cluster_results_equal_the_local_run() -> None:
     assert local[0][2].laps == 1 and local[0][2].to_dict()["laps_completed"] in (0, 1)
 
 
-def _worker_state():
-    import os
-
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_"), __import__("cv2").getNumThreads()
-
-
-def test_workers_get_one_opencv_thread_and_the_heap_thresholds(monkeypatch) -> None:
-    """Every worker (pool or Dask) runs _worker_init: one OpenCV thread, and glibc's large-allocation
-    thresholds raised (Dask's nanny sets MALLOC_TRIM_THRESHOLD_, which otherwise made each image an mmap)."""
-    import cv2
-
+def test_workers_raise_the_heap_thresholds(monkeypatch) -> None:
+    """Every worker (pool or Dask) runs _worker_init, which keeps large arrays on the heap (Dask's nanny sets
+    MALLOC_TRIM_THRESHOLD_, which otherwise made each image an mmap) and runs on a Dask worker."""
     from lane_following.evaluation import study
 
     calls = []
     monkeypatch.setattr(study, "keep_large_allocations_on_the_heap", lambda: calls.append(1) or True)
-    before = cv2.getNumThreads()
-    try:
-        study._worker_init()
-        assert cv2.getNumThreads() == 1 and calls == [1]
-    finally:
-        cv2.setNumThreads(before)
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            distributed.Client(cluster) as client:
-        client.run(study._worker_init)
-        assert [t for _, t in client.run(_worker_state).values()] == [1]
+    study._worker_init()
+    assert calls == [1]
+    cluster = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None)
+    with cluster, distributed.Client(cluster) as client:
+        assert list(client.run(study._worker_init).values()) == [None]

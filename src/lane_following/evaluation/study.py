@@ -185,13 +185,11 @@ def _run_distributed(jobs: Sequence[Tuple[str, TrialSetup, Dict[str, Any]]], ord
 
 def _worker_init() -> None:
     # Large arrays from the heap: Dask's workers start with MALLOC_TRIM_THRESHOLD_ set, which made every
-    # image a fresh mmap and a trial 2.2-2.5x as costly there as in the pool (lane_following.heap).
+    # image a fresh mmap and a trial 2.5x as slow there as in the pool (lane_following.heap).
     keep_large_allocations_on_the_heap()
-    # One BLAS/OpenMP/torch/OpenCV thread per worker: the pool itself uses the cores.
+    # One BLAS/OpenMP/torch thread per worker: the pool itself uses the cores. OpenCV keeps its pool: one
+    # OpenCV thread a worker made the paper grid slower (504 against 418 s with 2 workers on the 2 cores).
     os.environ["OMP_NUM_THREADS"] = "1"
-    import cv2
-
-    cv2.setNumThreads(1)
     try:
         import torch
 
