@@ -113,8 +113,8 @@ class TestVehicleController(unittest.TestCase):
         sent = unwrapped_count(cmds)
         print("%d detections, %d commands sent (%.1f per detection)" % (detections, sent, sent / detections))
         # A 20 ms heartbeat between 100 ms detections: about 6 commands per detection (a re-send every
-        # heartbeat_period - heartbeat_margin, 17 ms, the margin widening to 10 ms on a loaded machine, so 6
-        # to 10); without it, 1.
+        # heartbeat_period - heartbeat_margin, 17 ms, the margin widening to 8 ms on a loaded machine, so 6
+        # to 9); without it, 1.
         self.assertGreaterEqual(sent, 3 * detections)
 
     def test_3_speed_zero_soon_after_detections_stop_then_resumes(self):

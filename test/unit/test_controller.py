@@ -392,7 +392,7 @@ def test_scheduled_heartbeat_sends_only_at_its_deadline(core, config) -> None:
     """The wall-time node wakes at next_send_due(margin): each command pushes the deadline back; a wake-up
     before it (the deadline moved meanwhile) sends nothing, one at it sends."""
     margin = core.send_margin
-    assert margin == pytest.approx(min(config.heartbeat_margin, config.heartbeat_period / 2.0))
+    assert margin == pytest.approx(min(config.heartbeat_margin, 0.4 * config.heartbeat_period))
     assert core.next_send_due(margin) is None  # nothing sent yet: the node wakes a margin later
     core.on_lane_center(lane(), 0.0, 0.0)
     due = core.next_send_due(margin)
@@ -406,9 +406,10 @@ def test_scheduled_heartbeat_sends_only_at_its_deadline(core, config) -> None:
     assert core.next_send_due(margin) == pytest.approx(due + 0.005 + config.heartbeat_period - margin)
 
 
-def test_margin_is_at_most_the_grids(config) -> None:
+def test_margin_is_at_most_its_cap(config) -> None:
     core = VehicleControllerCore(config.replace(heartbeat_period=0.01, heartbeat_margin=0.02))
-    assert core.send_margin == pytest.approx(0.005)
+    assert core.margin_cap == pytest.approx(0.004)
+    assert core.send_margin == pytest.approx(0.004)
 
 
 def test_scheduled_heartbeat_keeps_the_gap_with_fewer_commands(config) -> None:

@@ -254,7 +254,7 @@ class VehicleControllerConfig(ConfigBase):
     min_confidence: float = cfg_field(0.1, 0.01, 1.0)  # unitless
     max_lane_offset: float = cfg_field(2.0, 0.5, 5.0)  # unitless, |cx - midx| / midx
     heartbeat_period: float = cfg_field(0.02, 0.005, 0.05)  # s
-    heartbeat_margin: float = cfg_field(0.003, 0.001, 0.025)  # s, at most heartbeat_period / 2 in effect
+    heartbeat_margin: float = cfg_field(0.003, 0.001, 0.025)  # s, at most 0.4 heartbeat_period in effect
     estop_timeout: float = cfg_field(0.0, 0.0, 2.0)  # s, 0 = off
     estop_required: bool = cfg_field(False)
     estop_latch: bool = cfg_field(True)
@@ -414,6 +414,9 @@ def _is_finite(value: Any) -> bool:
 def _require(ok: bool, fault: InputFault, message: str) -> None:
     if not ok:
         raise _Rejected(fault, message)
+
+
+MARGIN_CAP_FRACTION = 0.4  # of heartbeat_period: the largest heartbeat margin (VehicleControllerCore.margin_cap)
 
 
 class VehicleControllerCore:
@@ -721,10 +724,22 @@ class VehicleControllerCore:
             return self._internal_error(now, exc)
 
     @property
+    def margin_cap(self) -> float:
+        """The largest margin (s) a node waking at :meth:`next_send_due` uses: 0.4 ``heartbeat_period``.
+
+        A re-send every ``0.6 heartbeat_period`` is still fewer commands than the fixed grid of
+        :attr:`timer_period` sends between estimates (at a 20 ms heartbeat and a 30 Hz camera 2 re-sends a
+        frame, against the grid's 2.3 on average), and its slack for a late wake-up is the margin itself at
+        every command, where the grid's is anything from 0 to ``timer_period`` depending on where an
+        estimate fell between two ticks.
+        """
+        return MARGIN_CAP_FRACTION * self._config.heartbeat_period
+
+    @property
     def send_margin(self) -> float:
         """Margin (s) kept before the heartbeat deadline by a node that wakes at :meth:`next_send_due`:
-        ``heartbeat_margin``, at most :attr:`timer_period` (the fixed grid's own margin)."""
-        return min(self._config.heartbeat_margin, self.timer_period)
+        ``heartbeat_margin``, at most :attr:`margin_cap`."""
+        return min(self._config.heartbeat_margin, self.margin_cap)
 
     def next_send_due(self, margin: Optional[float] = None) -> Optional[float]:
         """When (on the ``now`` clock) the next heartbeat command is due: ``heartbeat_period - margin`` after

@@ -34,7 +34,7 @@ out for a while, so the gap never exceeds ``heartbeat_period`` (the DBW disengag
 commands): on wall time a lean thread (:class:`~lane_following.ros.common.WallTicker`, scheduled) sleeps
 until ``heartbeat_margin`` before the heartbeat runs out (:meth:`VehicleControllerCore.next_send_due`;
 every command pushes that back; the margin widens to twice the recent worst lateness of the thread's wake-ups
-on a loaded machine, up to the grid's);
+on a loaded machine, up to 0.4 heartbeat_period);
 on sim time a ``rospy.Timer`` at half the heartbeat period.  Any failure ends in a speed-0 command.  The
 fail-safe and enable logic live in :class:`~lane_following.control.controller.VehicleControllerCore`;
 this node only converts messages and logs each new reason once.
@@ -225,13 +225,13 @@ class VehicleControllerNode:
 
     def _on_heartbeat(self, event: Any) -> Optional[float]:
         """The scheduled wall-time heartbeat: a tick with the core's margin, widened to LATE_FACTOR times how
-        late this thread's wake-ups have been lately (a loaded machine), at most the grid's; its return is the
-        next delay."""
+        late this thread's wake-ups have been lately (a loaded machine), at most the core's margin_cap; its
+        return is the next delay."""
         core = self.core
         if core is None:
             return None
         late = getattr(self._timer, "late_peak", 0.0)
-        return self._on_timer(event, min(core.timer_period, max(core.send_margin, LATE_FACTOR * late)))
+        return self._on_timer(event, min(core.margin_cap, max(core.send_margin, LATE_FACTOR * late)))
 
     def _on_timer_error(self, exc: BaseException) -> None:
         self._send_stop("timer error: %s" % exc)
