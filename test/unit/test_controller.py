@@ -406,6 +406,14 @@ def test_scheduled_heartbeat_sends_only_at_its_deadline(core, config) -> None:
     assert core.next_send_due(margin) == pytest.approx(due + 0.005 + config.heartbeat_period - margin)
 
 
+def test_margin_widens_with_late_wake_ups_up_to_its_cap(config) -> None:
+    core = VehicleControllerCore(config.replace(heartbeat_period=0.02, heartbeat_margin=0.003))
+    assert core.margin_for(0.0) == pytest.approx(0.003)  # punctual: the cfg's margin
+    assert core.margin_for(0.0025) == pytest.approx(0.005)  # twice the lateness
+    assert core.margin_for(0.015) == pytest.approx(0.008)  # at most 0.4 heartbeat_period
+    assert core.margin_for(float("nan")) == pytest.approx(0.008)
+
+
 def test_margin_is_at_most_its_cap(config) -> None:
     core = VehicleControllerCore(config.replace(heartbeat_period=0.01, heartbeat_margin=0.02))
     assert core.margin_cap == pytest.approx(0.004)

@@ -417,6 +417,7 @@ def _require(ok: bool, fault: InputFault, message: str) -> None:
 
 
 MARGIN_CAP_FRACTION = 0.4  # of heartbeat_period: the largest heartbeat margin (VehicleControllerCore.margin_cap)
+LATE_FACTOR = 2.0  # the heartbeat margin is at least this times the wake-ups' recent worst lateness
 
 
 class VehicleControllerCore:
@@ -740,6 +741,13 @@ class VehicleControllerCore:
         """Margin (s) kept before the heartbeat deadline by a node that wakes at :meth:`next_send_due`:
         ``heartbeat_margin``, at most :attr:`margin_cap`."""
         return min(self._config.heartbeat_margin, self.margin_cap)
+
+    def margin_for(self, late_s: float) -> float:
+        """The margin (s) for a node whose wake-ups were lately up to ``late_s`` s late: :attr:`send_margin`,
+        widened to ``LATE_FACTOR * late_s`` on a loaded machine, at most :attr:`margin_cap` (a value that is
+        not a finite number counts as the worst: the cap)."""
+        late = float(late_s) if _is_finite(late_s) else float("inf")
+        return min(self.margin_cap, max(self.send_margin, LATE_FACTOR * late))
 
     def next_send_due(self, margin: Optional[float] = None) -> Optional[float]:
         """When (on the ``now`` clock) the next heartbeat command is due: ``heartbeat_period - margin`` after

@@ -71,8 +71,6 @@ MODELS_KEPT = 8  # lane/model messages kept to pair with the lane/center of the 
 
 STATUS_PERIOD = 0.5  # s: between two ~status messages when nothing changes
 
-LATE_FACTOR = 2.0  # the heartbeat's margin is at least this times its wake-ups' recent worst lateness
-
 
 def _message_types(use_dataspeed: bool) -> Any:
     if use_dataspeed:
@@ -224,14 +222,12 @@ class VehicleControllerNode:
             return margin if due is None else due - self._clock()
 
     def _on_heartbeat(self, event: Any) -> Optional[float]:
-        """The scheduled wall-time heartbeat: a tick with the core's margin, widened to LATE_FACTOR times how
-        late this thread's wake-ups have been lately (a loaded machine), at most the core's margin_cap; its
-        return is the next delay."""
+        """The scheduled wall-time heartbeat: a tick with the core's margin for how late this thread's wake-ups
+        have been lately (:meth:`VehicleControllerCore.margin_for`); its return is the next delay."""
         core = self.core
         if core is None:
             return None
-        late = getattr(self._timer, "late_peak", 0.0)
-        return self._on_timer(event, min(core.margin_cap, max(core.send_margin, LATE_FACTOR * late)))
+        return self._on_timer(event, core.margin_for(getattr(self._timer, "late_peak", 0.0)))
 
     def _on_timer_error(self, exc: BaseException) -> None:
         self._send_stop("timer error: %s" % exc)
